@@ -1,0 +1,100 @@
+"""Frozen configuration of the biped environment: robot, task, observation and reward."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from bipedrl import _validate
+from bipedrl.robots import ROBOTS
+
+#: Task names (the goal sets live in :mod:`bipedrl.tasks`).
+TASK_NAMES: tuple[str, ...] = (
+    "balance", "front", "far", "side", "three", "front_back", "sideways", "turn", "custom",
+)
+OBSERVATIONS: tuple[str, ...] = ("binary", "rich")
+REWARDS: tuple[str, ...] = ("paper", "progress")
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the paper's reward terms before the division by ``scale``.
+
+    The shaped sum ``(time + goal + angle + feet) / scale`` lies in ``[-0.6, 1]`` for the
+    paper's weights; the environment checks at construction that any weights keep it within
+    ``[-1, 1]``.
+    """
+
+    time: float = 25.0
+    goal: float = 50.0
+    angle: float = 25.0
+    feet: float = -10.0
+    scale: float = 100.0
+
+    def __post_init__(self) -> None:
+        for f in ("time", "goal", "angle"):
+            _validate.number(f"env.weights.{f}", getattr(self, f), low=0.0)
+        _validate.number("env.weights.feet", self.feet, high=0.0)
+        _validate.number("env.weights.scale", self.scale, low=0.0, low_open=True)
+        top = (self.time + self.goal + self.angle) / self.scale
+        bottom = (-self.goal + self.feet) / self.scale
+        if top > 1.0 + 1e-9 or bottom < -1.0 - 1e-9:
+            raise ValueError(
+                f"env.weights={self} puts the shaped reward in [{bottom:g}, {top:g}]; "
+                "time + goal + angle must be <= scale and goal - feet <= scale"
+            )
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines one environment.
+
+    Attributes:
+        robot: one of :data:`bipedrl.ROBOTS`.
+        task: one of :data:`TASK_NAMES`; ``custom`` takes its goals from ``goals``.
+        goals: custom goals as ``(x_m, y_m, heading_deg)`` triples; with a named task they
+            replace its goals.
+        observation: ``binary`` (the paper's flags) or ``rich`` (flags plus joint positions,
+            velocities, targets, gravity direction and angular velocity).
+        reward: ``paper`` (the shaped score every step) or ``progress`` (its change since the
+            previous step, a potential-based form that leaves the optimal policy unchanged).
+        weights: reward-term weights.
+        episode_length: actions before a timeout (paper: 500).
+        goal_hold_steps: actions to hold stable on the goal to succeed (paper: 20).
+        reach_radius: the goal is reached within this distance, metres.
+        heading_tolerance_deg: ... and, where the goal has a heading to hold, within this error.
+        reset_noise: uniform noise on the standing joint angles at reset, radians.
+    """
+
+    robot: str = "biped4"
+    task: str = "front"
+    goals: tuple[tuple[float, float, float], ...] = ()
+    observation: str = "binary"
+    reward: str = "paper"
+    weights: RewardWeights = dataclasses.field(default_factory=RewardWeights)
+    episode_length: int = 500
+    goal_hold_steps: int = 20
+    reach_radius: float = 0.10
+    heading_tolerance_deg: float = 15.0
+    reset_noise: float = 0.02
+
+    def __post_init__(self) -> None:
+        _validate.choice("env.robot", self.robot, ROBOTS)
+        _validate.choice("env.task", self.task, TASK_NAMES)
+        _validate.choice("env.observation", self.observation, OBSERVATIONS)
+        _validate.choice("env.reward", self.reward, REWARDS)
+        if not isinstance(self.weights, RewardWeights):
+            raise ValueError(f"env.weights={self.weights!r} must be a RewardWeights")
+        _validate.number("env.episode_length", self.episode_length, low=1, high=511, integer=True)
+        _validate.number("env.goal_hold_steps", self.goal_hold_steps, low=1, high=31, integer=True)
+        _validate.number("env.reach_radius", self.reach_radius, low=0.0, high=1.0, low_open=True)
+        _validate.number(
+            "env.heading_tolerance_deg", self.heading_tolerance_deg, low=0.0, high=180.0, low_open=True
+        )
+        _validate.number("env.reset_noise", self.reset_noise, low=0.0, high=0.5)
+        if self.task == "custom" and not self.goals:
+            raise ValueError("env.goals must hold at least one (x, y, heading) goal when env.task='custom'")
+        for i, g in enumerate(self.goals):
+            if len(g) != 3:
+                raise ValueError(f"env.goals[{i}]={g!r} must be (x_m, y_m, heading_deg)")
+            for name, v, bound in zip(("x_m", "y_m", "heading_deg"), g, (100.0, 100.0, 360.0), strict=True):
+                _validate.number(f"env.goals[{i}].{name}", v, low=-bound, high=bound)

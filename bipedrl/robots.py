@@ -1,0 +1,143 @@
+"""The robots: MJCF files in ``assets/`` and the static facts the environment needs about them.
+
+Every robot's MJCF follows the same naming contract, so nothing else in the package hard-codes
+an id:
+
+* body ``torso`` carries the free joint; geoms of the torso and feet are the only ones that
+  collide with the floor;
+* sites ``right_foot`` and ``left_foot`` sit at the centre of each sole;
+* ``<actuator>`` lists one position actuator per motor, in motor order (the order of
+  :mod:`bipedrl.actions`), each driving one hinge joint whose range bounds its target;
+* keyframe ``stand`` holds the standing pose (``qpos``) and its targets (``ctrl``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import pathlib
+
+import mujoco
+import numpy as np
+
+from bipedrl import _validate
+
+#: Seconds of simulated time per action (the paper's 0.1 s).
+ACTION_SECONDS = 0.1
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotParams:
+    """Per-robot constants that are not part of the MJCF.
+
+    Attributes:
+        action_step: change of a motor's target per +1/-1 action, in radians.
+        fall_height: the robot has fallen when the torso centre drops below this, in metres.
+        fall_tilt_deg: ... or when the torso tilts further than this from upright, in degrees.
+        foot_lift: a foot counts as off the ground when its sole site is higher, in metres.
+    """
+
+    action_step: float
+    fall_height: float
+    fall_tilt_deg: float
+    foot_lift: float
+
+
+#: Robot name -> constants. The MJCF file is ``assets/<name>.xml``.
+ROBOT_PARAMS: dict[str, RobotParams] = {
+    "biped4": RobotParams(action_step=0.1, fall_height=0.18, fall_tilt_deg=50.0, foot_lift=0.012),
+    "biped6": RobotParams(action_step=0.1, fall_height=0.18, fall_tilt_deg=50.0, foot_lift=0.012),
+}
+
+#: Names of the shipped robots.
+ROBOTS: tuple[str, ...] = tuple(ROBOT_PARAMS)
+
+
+def _assets_dir() -> pathlib.Path:
+    installed = pathlib.Path(__file__).parent / "assets"
+    return installed if installed.is_dir() else pathlib.Path(__file__).parent.parent / "assets"
+
+
+def robot_xml(name: str) -> pathlib.Path:
+    """Path of the MJCF file of robot ``name`` (works from the source tree and when installed)."""
+    _validate.choice("robot", name, ROBOTS)
+    return _assets_dir() / f"{name}.xml"
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class RobotSpec:
+    """Static description of a robot, with every MJCF name resolved to an id once.
+
+    Arrays are NumPy (host constants baked into traced code). Angles in radians, lengths in
+    metres.
+
+    Attributes:
+        name: robot name.
+        model: the compiled ``mujoco.MjModel``.
+        params: the robot's :class:`RobotParams`.
+        motors: number of motors ``M``.
+        substeps: physics steps per 0.1 s action.
+        qpos_adr: ``(M,)`` qpos address of each motor's joint.
+        dof_adr: ``(M,)`` dof address of each motor's joint.
+        ctrl_low, ctrl_high: ``(M,)`` joint range, which clips each target.
+        stand_qpos: ``(nq,)`` standing pose.
+        stand_ctrl: ``(M,)`` standing targets.
+        torso_id: body id of the torso.
+        foot_site_ids: ``(2,)`` site ids of the right and left foot.
+        stand_height: torso height when standing, metres.
+    """
+
+    name: str
+    model: mujoco.MjModel
+    params: RobotParams
+    motors: int
+    substeps: int
+    qpos_adr: np.ndarray
+    dof_adr: np.ndarray
+    ctrl_low: np.ndarray
+    ctrl_high: np.ndarray
+    stand_qpos: np.ndarray
+    stand_ctrl: np.ndarray
+    torso_id: int
+    foot_site_ids: np.ndarray
+    stand_height: float
+
+
+def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str, xml: pathlib.Path) -> int:
+    i = mujoco.mj_name2id(model, kind, name)
+    if i < 0:
+        raise ValueError(f"{xml}: no {kind.name[6:].lower()} named {name!r} (see bipedrl.robots)")
+    return i
+
+
+@functools.cache
+def load(name: str) -> RobotSpec:
+    """Load robot ``name`` and resolve its names to ids (cached: one model per process)."""
+    xml = robot_xml(name)
+    model = mujoco.MjModel.from_xml_path(str(xml))
+    torso = _id(model, mujoco.mjtObj.mjOBJ_BODY, "torso", xml)
+    feet = np.array([_id(model, mujoco.mjtObj.mjOBJ_SITE, s, xml) for s in ("right_foot", "left_foot")])
+    key = _id(model, mujoco.mjtObj.mjOBJ_KEY, "stand", xml)
+    joints = model.actuator_trnid[:, 0]
+    substeps = round(ACTION_SECONDS / model.opt.timestep)
+    if abs(substeps * model.opt.timestep - ACTION_SECONDS) > 1e-9:
+        raise ValueError(f"{xml}: timestep {model.opt.timestep} does not divide {ACTION_SECONDS} s")
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, key)
+    mujoco.mj_forward(model, data)
+    return RobotSpec(
+        name=name,
+        model=model,
+        params=ROBOT_PARAMS[name],
+        motors=model.nu,
+        substeps=substeps,
+        qpos_adr=model.jnt_qposadr[joints].copy(),
+        dof_adr=model.jnt_dofadr[joints].copy(),
+        ctrl_low=model.jnt_range[joints, 0].copy(),
+        ctrl_high=model.jnt_range[joints, 1].copy(),
+        stand_qpos=model.key_qpos[key].copy(),
+        stand_ctrl=model.key_ctrl[key].copy(),
+        torso_id=torso,
+        foot_site_ids=feet,
+        stand_height=float(data.xpos[torso, 2]),
+    )
