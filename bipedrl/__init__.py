@@ -1,0 +1,15 @@
+"""bipedrl: deep Q-learning for an under-actuated biped in MuJoCo MJX.
+
+Quick start::
+
+    import bipedrl
+    env = bipedrl.make_env("biped4", "front")
+"""
+
+from bipedrl._mjx import mjx  # noqa: F401  (first: keeps MJX import chatter off stdout)
+from bipedrl.env import BipedEnv, make_env
+from bipedrl.robots import ROBOTS, robot_xml
+from bipedrl.tasks import TASKS
+
+__all__ = ["ROBOTS", "TASKS", "BipedEnv", "make_env", "robot_xml"]
+__version__ = "0.1.0"

@@ -9,7 +9,15 @@ from bipedrl.robots import ROBOTS
 
 #: Task names (the goal sets live in :mod:`bipedrl.tasks`).
 TASK_NAMES: tuple[str, ...] = (
-    "balance", "front", "far", "side", "three", "front_back", "sideways", "turn", "custom",
+    "balance",
+    "front",
+    "far",
+    "side",
+    "three",
+    "front_back",
+    "sideways",
+    "turn",
+    "custom",
 )
 OBSERVATIONS: tuple[str, ...] = ("binary", "rich")
 REWARDS: tuple[str, ...] = ("paper", "progress")
@@ -88,13 +96,21 @@ class EnvConfig:
         _validate.number("env.goal_hold_steps", self.goal_hold_steps, low=1, high=31, integer=True)
         _validate.number("env.reach_radius", self.reach_radius, low=0.0, high=1.0, low_open=True)
         _validate.number(
-            "env.heading_tolerance_deg", self.heading_tolerance_deg, low=0.0, high=180.0, low_open=True
+            "env.heading_tolerance_deg",
+            self.heading_tolerance_deg,
+            low=0.0,
+            high=180.0,
+            low_open=True,
         )
         _validate.number("env.reset_noise", self.reset_noise, low=0.0, high=0.5)
         if self.task == "custom" and not self.goals:
-            raise ValueError("env.goals must hold at least one (x, y, heading) goal when env.task='custom'")
+            raise ValueError(
+                "env.goals must hold at least one (x, y, heading) goal when env.task='custom'"
+            )
         for i, g in enumerate(self.goals):
             if len(g) != 3:
                 raise ValueError(f"env.goals[{i}]={g!r} must be (x_m, y_m, heading_deg)")
-            for name, v, bound in zip(("x_m", "y_m", "heading_deg"), g, (100.0, 100.0, 360.0), strict=True):
+            for name, v, bound in zip(
+                ("x_m", "y_m", "heading_deg"), g, (100.0, 100.0, 360.0), strict=True
+            ):
                 _validate.number(f"env.goals[{i}].{name}", v, low=-bound, high=bound)

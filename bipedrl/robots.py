@@ -116,7 +116,9 @@ def load(name: str) -> RobotSpec:
     xml = robot_xml(name)
     model = mujoco.MjModel.from_xml_path(str(xml))
     torso = _id(model, mujoco.mjtObj.mjOBJ_BODY, "torso", xml)
-    feet = np.array([_id(model, mujoco.mjtObj.mjOBJ_SITE, s, xml) for s in ("right_foot", "left_foot")])
+    feet = np.array(
+        [_id(model, mujoco.mjtObj.mjOBJ_SITE, s, xml) for s in ("right_foot", "left_foot")]
+    )
     key = _id(model, mujoco.mjtObj.mjOBJ_KEY, "stand", xml)
     joints = model.actuator_trnid[:, 0]
     substeps = round(ACTION_SECONDS / model.opt.timestep)

@@ -1,0 +1,177 @@
+"""Replay buffer that lives on the device: pure, jittable ``init`` / ``add`` / ``sample``.
+
+The buffer is time-major per environment: every leaf of ``ReplayState.data`` has shape
+``(rows, num_envs, ...)`` and one vector step writes one row. Looking down a column gives an
+environment's transitions in time order, so n-step returns need no bookkeeping, and the
+environment axis can be sharded across devices: :func:`sample` reads the number of rows and
+columns from the arrays it is given, so each device samples its own columns.
+
+Row ``state.row`` is the write head: the next row to write and, once the buffer has wrapped,
+the oldest one. A sampled n-step window never crosses it, so every window is ``n`` consecutive
+steps of one environment.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+
+class Transition(NamedTuple):
+    """One environment step, as stored.
+
+    Shapes are those of one environment; :func:`add` takes them with a leading ``num_envs``
+    axis.
+
+    Attributes:
+        obs: observation the action was chosen from, shape ``(D,)`` (any dtype; the biped stores
+            its -1/0/1 flags as int8).
+        action: joint-action index, int32, shape ``()``.
+        reward: reward of the step, float32, shape ``()``.
+        next_obs: observation the step led to, from before any auto-reset, shape ``(D,)``.
+        terminal: bool, the episode ended in a true terminal state: do not bootstrap from
+            ``next_obs``.
+        done: bool, the episode ended here for any reason (terminal or timeout); n-step
+            returns stop at it.
+    """
+
+    obs: jax.Array
+    action: jax.Array
+    reward: jax.Array
+    next_obs: jax.Array
+    terminal: jax.Array
+    done: jax.Array
+
+
+class Batch(NamedTuple):
+    """A sampled minibatch of n-step transitions.
+
+    Attributes:
+        obs: observations at the start of each window, shape ``(B, D)``, stored dtype.
+        action: actions taken from ``obs``, int32, shape ``(B,)``.
+        reward: discounted sum of the rewards of the included steps, float32, shape ``(B,)``.
+        discount: ``gamma**k * (1 - terminal)`` of the last included step, ``k`` the number of
+            included steps, float32, shape ``(B,)``; multiply the bootstrap value by it.
+        next_obs: ``next_obs`` of the last included step, shape ``(B, D)``, stored dtype.
+    """
+
+    obs: jax.Array
+    action: jax.Array
+    reward: jax.Array
+    discount: jax.Array
+    next_obs: jax.Array
+
+
+@struct.dataclass
+class ReplayState:
+    """The buffer's contents and write position.
+
+    Attributes:
+        data: stored transitions, every leaf shaped ``(rows, num_envs, ...)``.
+        row: int32, the next row to write (the oldest row once the buffer is full).
+        filled: int32, rows written so far, saturating at ``rows``.
+    """
+
+    data: Transition
+    row: jax.Array
+    filled: jax.Array
+
+
+def init(sample: Transition, rows: int, num_envs: int) -> ReplayState:
+    """An empty buffer of ``rows * num_envs`` transitions.
+
+    Args:
+        sample: one unbatched transition (arrays or ``jax.ShapeDtypeStruct``), whose shapes and
+            dtypes every stored leaf takes; its values are not used.
+        rows: vector steps held (``capacity // num_envs``).
+        num_envs: environments stepped together (columns).
+
+    Returns:
+        A zero-filled state with ``row = filled = 0``.
+    """
+    if rows < 1 or num_envs < 1:
+        raise ValueError(f"rows={rows} and num_envs={num_envs} must both be >= 1")
+    data = jax.tree.map(lambda x: jnp.zeros((rows, num_envs, *x.shape), x.dtype), sample)
+    return ReplayState(data=data, row=jnp.int32(0), filled=jnp.int32(0))
+
+
+def add(state: ReplayState, batch: Transition) -> ReplayState:
+    """Write one vector step as the newest row, overwriting the oldest once full.
+
+    Args:
+        state: the buffer.
+        batch: one transition per environment, leaves shaped ``(num_envs, ...)``.
+
+    Returns:
+        The buffer with the row written, ``row`` advanced and ``filled`` counted.
+    """
+    rows = state.data.action.shape[0]
+    data = jax.tree.map(lambda buf, x: buf.at[state.row].set(x), state.data, batch)
+    return state.replace(
+        data=data,
+        row=(state.row + 1) % rows,
+        filled=jnp.minimum(state.filled + 1, rows),
+    )
+
+
+def bytes_per_transition(state: ReplayState) -> int:
+    """Bytes the buffer spends on one stored transition (all leaves together)."""
+    return sum(math.prod(x.shape[2:]) * x.dtype.itemsize for x in jax.tree.leaves(state.data))
+
+
+def sample(state: ReplayState, key: jax.Array, batch_size: int, n_step: int, gamma: float) -> Batch:
+    """Sample n-step transitions uniformly over (start row, environment).
+
+    A start row is eligible when its window of ``n_step`` rows lies among the filled rows
+    without crossing the write head; there are ``filled - n_step + 1`` such rows. The caller
+    must not sample before ``filled >= n_step``: until then the batch is read from the zeroed
+    oldest row and means nothing.
+
+    Within a window the return stops after the first step whose ``done`` is set: with ``k``
+    steps included, ``reward = sum_{j<k} gamma**j r_j`` and
+    ``discount = gamma**k * (1 - terminal_{k-1})``, so a timeout (done, not terminal)
+    bootstraps from its ``next_obs`` and a terminal step does not.
+
+    Args:
+        state: the buffer; its shapes give ``rows`` and ``num_envs``.
+        key: PRNG key.
+        batch_size: ``B``, samples drawn with replacement (static).
+        n_step: steps per window, ``>= 1`` (static).
+        gamma: discount per step.
+
+    Returns:
+        A :class:`Batch` of ``B`` transitions.
+    """
+    rows, num_envs = state.data.action.shape[:2]
+    key_row, key_env = jax.random.split(key)
+    oldest = (state.row - state.filled) % rows
+    starts = jnp.maximum(state.filled - n_step + 1, 1)
+    offset = jax.random.randint(key_row, (batch_size,), 0, starts)
+    env = jax.random.randint(key_env, (batch_size,), 0, num_envs)
+    first = (oldest + offset) % rows
+    window = (first[:, None] + jnp.arange(n_step)) % rows  # (B, n)
+    column = env[:, None]
+    reward = state.data.reward[window, column].astype(jnp.float32)  # (B, n)
+    done = state.data.done[window, column].astype(bool)
+    terminal = state.data.terminal[window, column].astype(bool)
+    # Step j is included while no earlier step of the window ended its episode.
+    included = jnp.cumprod(
+        jnp.concatenate([jnp.ones((batch_size, 1), bool), ~done[:, :-1]], axis=1), axis=1
+    ).astype(jnp.float32)
+    powers = jnp.asarray(gamma, jnp.float32) ** jnp.arange(n_step, dtype=jnp.float32)
+    steps = included.sum(axis=1).astype(jnp.int32)  # k in [1, n]
+    last = steps - 1
+    last_terminal = jnp.take_along_axis(terminal, last[:, None], axis=1)[:, 0]
+    discount = jnp.asarray(gamma, jnp.float32) ** steps * (1.0 - last_terminal)
+    last_row = jnp.take_along_axis(window, last[:, None], axis=1)[:, 0]
+    return Batch(
+        obs=state.data.obs[first, env],
+        action=state.data.action[first, env],
+        reward=(included * powers * reward).sum(axis=1),
+        discount=discount.astype(jnp.float32),
+        next_obs=state.data.next_obs[last_row, env],
+    )

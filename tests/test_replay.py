@@ -1,0 +1,191 @@
+"""Tests of the device replay buffer against a NumPy reference."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from bipedrl import replay
+
+OBS_DIM = 3
+ROWS, ENVS = 7, 3
+
+
+def _sample_transition(obs_dtype: jnp.dtype = jnp.int8) -> replay.Transition:
+    return replay.Transition(
+        obs=jnp.zeros((OBS_DIM,), obs_dtype),
+        action=jnp.int32(0),
+        reward=jnp.float32(0.0),
+        next_obs=jnp.zeros((OBS_DIM,), obs_dtype),
+        terminal=jnp.bool_(False),
+        done=jnp.bool_(False),
+    )
+
+
+def _step(t: int, num_envs: int, done: np.ndarray, terminal: np.ndarray) -> replay.Transition:
+    """Vector step ``t``: values encode (t, env) so a sample can be traced back to its slot."""
+    env = np.arange(num_envs)
+    ident = (t * num_envs + env).astype(np.int32)
+    return replay.Transition(
+        obs=jnp.asarray(np.repeat((ident % 100)[:, None], OBS_DIM, 1), jnp.int8),
+        action=jnp.asarray(ident),
+        reward=jnp.asarray(t + env / 100.0, jnp.float32),
+        next_obs=jnp.asarray(np.repeat(((ident + 1) % 100)[:, None], OBS_DIM, 1), jnp.int8),
+        terminal=jnp.asarray(terminal),
+        done=jnp.asarray(done),
+    )
+
+
+@functools.partial(jax.jit, static_argnames=("batch_size", "n_step"))
+def _sample(state, key, batch_size, n_step, gamma):
+    return replay.sample(state, key, batch_size, n_step, gamma)
+
+
+_add = jax.jit(replay.add)
+
+
+def _fill(rows: int, num_envs: int, steps: int, seed: int = 0):
+    """Add ``steps`` vector steps with random done/terminal flags; return state and history."""
+    rng = np.random.default_rng(seed)
+    state = replay.init(_sample_transition(), rows, num_envs)
+    history = []
+    for t in range(steps):
+        done = rng.random(num_envs) < 0.3
+        # Some dones are timeouts (done, not terminal), and terminal implies done.
+        terminal = done & (rng.random(num_envs) < 0.5)
+        batch = _step(t, num_envs, done, terminal)
+        history.append(jax.tree.map(np.asarray, batch))
+        state = _add(state, batch)
+    return state, history
+
+
+def _reference(history, t0: int, env: int, n_step: int, gamma: float):
+    """n-step reward, discount and next_obs of the window starting at vector step ``t0``."""
+    total, k = 0.0, 0
+    for j in range(n_step):
+        step = history[t0 + j]
+        total += gamma**j * float(step.reward[env])
+        k = j + 1
+        if step.done[env]:
+            break
+    last = history[t0 + k - 1]
+    discount = gamma**k * (1.0 - float(last.terminal[env]))
+    return total, discount, last.next_obs[env]
+
+
+def test_wrap_around_overwrites_oldest():
+    state, _ = _fill(ROWS, ENVS, steps=ROWS + 2)
+    assert int(state.row) == 2
+    assert int(state.filled) == ROWS
+    # Rows 0 and 1 now hold the two newest steps; the others still hold steps 2 .. ROWS-1.
+    stored_t = np.asarray(state.data.action[:, 0]) // ENVS
+    np.testing.assert_array_equal(stored_t, [ROWS, ROWS + 1, *range(2, ROWS)])
+
+
+def test_filled_counts_before_wrapping():
+    state, _ = _fill(ROWS, ENVS, steps=3)
+    assert int(state.filled) == 3
+    assert int(state.row) == 3
+
+
+@pytest.mark.parametrize("steps", [3, ROWS, 2 * ROWS - 1])
+def test_sampling_only_filled_slots_and_never_across_head(steps):
+    n_step = 3
+    state, _ = _fill(ROWS, ENVS, steps)
+    batch = _sample(state, jax.random.key(1), 2048, n_step, 0.9)
+    t0 = np.asarray(batch.action) // ENVS
+    oldest = max(0, steps - ROWS)
+    # Every window starts at a step still stored and ends at a step already written.
+    assert t0.min() >= oldest
+    assert t0.max() <= steps - n_step
+    # Uniform over eligible starts and environments: each of them shows up.
+    assert set(t0.tolist()) == set(range(oldest, steps - n_step + 1))
+    assert set((np.asarray(batch.action) % ENVS).tolist()) == set(range(ENVS))
+
+
+@pytest.mark.parametrize("n_step", [1, 3, 5])
+def test_n_step_reward_and_discount_match_reference(n_step):
+    steps, gamma = 2 * ROWS, 0.9
+    state, history = _fill(ROWS, ENVS, steps, seed=n_step)
+    batch = _sample(state, jax.random.key(n_step), 256, n_step, gamma)
+    starts = [divmod(int(ident), ENVS) for ident in np.asarray(batch.action)]
+    ref = [_reference(history, t0, env, n_step, gamma) for t0, env in starts]
+    np.testing.assert_allclose(batch.reward, [r for r, _, _ in ref], rtol=1e-5)
+    np.testing.assert_allclose(batch.discount, [d for _, d, _ in ref], rtol=1e-5)
+    np.testing.assert_array_equal(batch.next_obs, np.stack([o for _, _, o in ref]))
+    np.testing.assert_array_equal(batch.obs, np.stack([history[t].obs[e] for t, e in starts]))
+    # The random flags end episodes inside windows: terminals (no bootstrap) ...
+    if n_step > 1:
+        assert np.any(np.asarray(batch.discount) == 0.0)
+        # A timeout inside the window bootstraps with a larger discount than a full window.
+        assert np.any(np.asarray(batch.discount) > gamma**n_step + 1e-6)
+
+
+def test_timeout_bootstraps_and_terminal_does_not():
+    gamma = 0.5
+    state = replay.init(_sample_transition(), ROWS, ENVS)
+    no = np.zeros(ENVS, bool)
+    # env 0: timeout at step 1 (done, not terminal); env 1: terminal at step 1; env 2: neither.
+    flags = [(no, no), (np.array([True, True, False]), np.array([False, True, False])), (no, no)]
+    for t, (done, terminal) in enumerate(flags):
+        state = _add(state, _step(t, ENVS, done, terminal))
+    batch = _sample(state, jax.random.key(0), 256, 3, gamma)
+    t0 = np.asarray(batch.action) // ENVS
+    env = np.asarray(batch.action) % ENVS
+    assert set(t0.tolist()) == {0}
+    r = np.arange(ENVS) / 100.0  # reward of step t is t + env / 100
+    two = r + gamma * (1.0 + r)
+    three = two + gamma**2 * (2.0 + r)
+    np.testing.assert_allclose(batch.reward, np.where(env == 2, three[env], two[env]), rtol=1e-6)
+    np.testing.assert_allclose(batch.discount, np.array([gamma**2, 0.0, gamma**3])[env], rtol=1e-6)
+
+
+def test_jit_and_dtypes_preserved():
+    jitted = jax.jit(replay.init, static_argnums=(1, 2))(_sample_transition(), ROWS, ENVS)
+    assert jitted.data.obs.shape == (ROWS, ENVS, OBS_DIM)
+    state, _ = _fill(ROWS, ENVS, steps=4)
+    batch = _sample(state, jax.random.key(0), 8, 2, 0.99)
+    assert state.data.obs.dtype == jnp.int8
+    assert batch.obs.dtype == jnp.int8 and batch.next_obs.dtype == jnp.int8
+    assert batch.obs.shape == (8, OBS_DIM) and batch.next_obs.shape == (8, OBS_DIM)
+    assert batch.action.dtype == jnp.int32 and batch.action.shape == (8,)
+    assert batch.reward.dtype == jnp.float32 and batch.discount.dtype == jnp.float32
+    assert state.row.dtype == jnp.int32 and state.filled.dtype == jnp.int32
+
+
+def test_init_accepts_shape_dtype_structs():
+    spec = jax.eval_shape(lambda: _sample_transition(jnp.float32))
+    state = replay.init(spec, 3, 2)
+    assert state.data.obs.shape == (3, 2, OBS_DIM) and state.data.obs.dtype == jnp.float32
+
+
+def test_bytes_per_transition():
+    state = replay.init(_sample_transition(), 2, 2)
+    # 2 * 3 int8 obs + int32 action + float32 reward + 2 bools.
+    assert replay.bytes_per_transition(state) == 2 * OBS_DIM + 4 + 4 + 2
+    biped = replay.Transition(
+        obs=jnp.zeros((96,), jnp.int8),
+        action=jnp.int32(0),
+        reward=jnp.float32(0),
+        next_obs=jnp.zeros((96,), jnp.int8),
+        terminal=jnp.bool_(False),
+        done=jnp.bool_(False),
+    )
+    assert replay.bytes_per_transition(replay.init(biped, 1, 1)) == 2 * 96 + 10
+
+
+def test_sampling_uses_only_the_given_columns():
+    # A shard holding a subset of the environments samples from exactly those columns.
+    state, _ = _fill(ROWS, ENVS, steps=5)
+    shard = state.replace(data=jax.tree.map(lambda x: x[:, 1:], state.data))
+    batch = _sample(shard, jax.random.key(3), 256, 1, 0.9)
+    assert set((np.asarray(batch.action) % ENVS).tolist()) == {1, 2}
+
+
+def test_init_rejects_empty():
+    with pytest.raises(ValueError, match="rows"):
+        replay.init(_sample_transition(), 0, 2)

@@ -1,0 +1,77 @@
+"""The robot models: naming contract, standing pose and stability under the hold action."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from bipedrl import actions, reference, robots
+
+MOTORS = {"biped4": 4, "biped6": 6}
+
+
+@pytest.mark.parametrize("robot", robots.ROBOTS)
+def test_naming_contract(robot: str) -> None:
+    spec = robots.load(robot)
+    model = spec.model
+    assert spec.motors == MOTORS[robot]
+    assert spec.substeps * model.opt.timestep == pytest.approx(robots.ACTION_SECONDS)
+    assert np.all(spec.ctrl_low <= spec.stand_ctrl) and np.all(spec.stand_ctrl <= spec.ctrl_high)
+    assert np.all(spec.ctrl_low < spec.ctrl_high)
+    # Actuators are named after the hinge joints they drive, in motor order.
+    for i in range(model.nu):
+        j = model.actuator_trnid[i, 0]
+        assert model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE
+        assert mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) == mujoco.mj_id2name(
+            model, mujoco.mjtObj.mjOBJ_JOINT, j
+        )
+    # Free joint on the torso; a floor plane.
+    assert model.jnt_type[model.body_jntadr[spec.torso_id]] == mujoco.mjtJoint.mjJNT_FREE
+    assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor") >= 0
+    # Feet lateral separation at stand within the paper's 6-40 cm; right foot on -y.
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    mujoco.mj_forward(model, data)
+    right, left = data.site_xpos[spec.foot_site_ids]
+    assert right[1] < left[1]
+    assert 0.06 <= left[1] - right[1] <= 0.40
+    assert abs(right[2]) < 0.005 and abs(left[2]) < 0.005
+    assert spec.stand_height > spec.params.fall_height + 0.05
+
+
+@pytest.mark.parametrize("robot", robots.ROBOTS)
+def test_only_feet_and_torso_touch_the_floor(robot: str) -> None:
+    model = robots.load(robot).model
+    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    torso = robots.load(robot).torso_id
+    for g in range(model.ngeom):
+        if g == floor:
+            continue
+        hits = (model.geom_contype[g] & model.geom_conaffinity[floor]) or (
+            model.geom_contype[floor] & model.geom_conaffinity[g]
+        )
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+        if hits:
+            assert model.geom_bodyid[g] == torso or name.endswith("_foot"), name
+        assert model.geom_type[g] in (
+            mujoco.mjtGeom.mjGEOM_BOX,
+            mujoco.mjtGeom.mjGEOM_CAPSULE,
+            mujoco.mjtGeom.mjGEOM_SPHERE,
+        ), name
+
+
+@pytest.mark.parametrize("robot", robots.ROBOTS)
+@pytest.mark.parametrize("seed", [None, 0, 1])
+def test_hold_stands_still(robot: str, seed: int | None) -> None:
+    spec = robots.load(robot)
+    qpos0 = spec.stand_qpos.copy()
+    if seed is not None:  # the environment's reset noise on the joint angles
+        rng = np.random.default_rng(seed)
+        qpos0[spec.qpos_adr] += rng.uniform(-0.02, 0.02, spec.motors)
+    hold = np.full(500, actions.hold(spec.motors))
+    traj = reference.rollout(robot, hold, qpos0)
+    assert not traj.fallen.any()
+    drift = np.linalg.norm(traj.torso_pos - spec.stand_qpos[:3], axis=1)
+    assert drift.max() < 0.03
+    assert np.degrees(traj.tilt.max()) < 5.0
