@@ -29,11 +29,11 @@ def score(d, beh, rows):
     fall = (z < 0.18) | (tilt > np.deg2rad(50))
     if fall.any():
         return -1 + np.argmax(fall) / T
-    hpen = max(0, np.abs(yaw).max() - np.deg2rad(15)) * 2
+    hpen = max(0, np.abs(yaw).max() - np.deg2rad(15)) * 6
     dist = np.hypot(x, y).max()
     s = {'forward': x[-1] - hpen - 0.3*abs(y[-1]), 'backward': -x[-1] - hpen - 0.3*abs(y[-1]),
          'left': y[-1] - hpen - 0.3*abs(x[-1]), 'right': -y[-1] - hpen - 0.3*abs(x[-1]),
-         'turn_left': 0.3*yaw[-1] - 2*max(0, dist - 0.08), 'turn_right': -0.3*yaw[-1] - 2*max(0, dist - 0.08)}[beh]
+         'turn_left': 0.3*yaw[-1] - 6*max(0, dist - 0.07), 'turn_right': -0.3*yaw[-1] - 6*max(0, dist - 0.07)}[beh]
     return s - 0.05 * tilt.max()
 def job(args):
     d, beh, seed = args
@@ -48,12 +48,11 @@ def job(args):
         p = 0.7 * p + 0.3 * freq; p = np.clip(p, 0.02, 1); p /= p.sum(-1, keepdims=True)
     return d, beh, seed, best
 if __name__ == '__main__':
-    designs = sys.argv[1].split(','); behs = ['forward','backward','left','right','turn_left','turn_right']
-    jobs = [(d, b, s) for d in designs for b in behs for s in range(int(sys.argv[2]))]
+    jobs = [tuple(j.split(':')[:2]) + (int(j.split(':')[2]),) for j in sys.argv[1].split(',')]
     t = time.time()
     with mp.Pool(int(sys.argv[3])) as pool:
         res = pool.map(job, jobs, chunksize=1)
     out = os.environ.get('OUT', '.')
-    json.dump(res, open(f'{out}/res_{sys.argv[1].replace(",","")}.json', 'w'))
+    json.dump(res, open(f'{out}/res_{os.environ["TAG"]}.json', 'w'))
     for d, b, s, (sc, rows) in res: print(d, b, s, round(sc, 3))
     print('time', time.time() - t)

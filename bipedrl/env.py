@@ -6,7 +6,7 @@ pure and work under ``jax.jit`` and ``jax.vmap``; the environment does not reset
 ``State.obs`` after a final step is the true next observation (the trainer, or
 ``brax.envs.training.wrap``, resets). ``State.info`` holds ``task`` (a :class:`TaskState`) and
 ``truncation`` (1.0 when the episode ended by timeout alone), so a termination is
-``done and not truncation``.
+``done and not truncation``, and ``torso_xy`` (the torso's ground position, metres).
 """
 
 from __future__ import annotations
@@ -110,9 +110,29 @@ class BipedEnv(Env):
         Returns:
             The first :class:`brax.envs.base.State`.
         """
+        k_goal, k_rest = jax.random.split(rng)
+        return self.reset_with_goal(k_rest, jax.random.randint(k_goal, (), 0, self.num_goals))
+
+    @property
+    def num_goals(self) -> int:
+        """Number of goals of the task."""
+        return self._goals.shape[0]
+
+    @property
+    def episode_length(self) -> int:
+        """Actions before a timeout."""
+        return self.cfg.episode_length
+
+    def reset_with_goal(self, rng: jax.Array, goal_index: jax.Array) -> State:
+        """Like :meth:`reset`, with the goal chosen by index into the task's goals.
+
+        Args:
+            rng: a PRNG key for the noise.
+            goal_index: int32 in ``[0, num_goals)``.
+        """
         spec = self.spec
-        k_goal, k_noise = jax.random.split(rng)
-        goal = self._goals[jax.random.randint(k_goal, (), 0, self._goals.shape[0])]
+        goal = self._goals[goal_index]
+        k_noise = rng
         noise = jax.random.uniform(
             k_noise, (self.motors,), minval=-self.cfg.reset_noise, maxval=self.cfg.reset_noise
         )
@@ -132,12 +152,12 @@ class BipedEnv(Env):
             survive=jnp.asarray(self.task.survive),
         )
         q = self._quantities(m, task)
-        terms = rewards.terms(self._reward_inputs(m, q, task), self.cfg.weights, self._horizon)
+        terms = rewards.terms(self._reward_inputs(m, q, task), self.cfg.weights, self.episode_length)
         task = task.replace(prev_score=rewards.score(terms))
         flags = self._flags(m, q, task, jnp.zeros((), bool))
         zero = jnp.zeros((), jnp.float32)
         metrics = {name: zero for name in self.metric_names}
-        info: dict[str, Any] = {"task": task, "truncation": zero}
+        info: dict[str, Any] = {"task": task, "truncation": zero, "torso_xy": m["xy"]}
         return State(data, self._observe(flags, data, m, q, task), zero, zero, metrics, info)
 
     def step(self, state: State, action: jax.Array) -> State:
@@ -173,7 +193,7 @@ class BipedEnv(Env):
         done = success | fallen | timeout
         task = task.replace(goal_counter=counter)
 
-        terms = rewards.terms(self._reward_inputs(m, q, task), cfg.weights, self._horizon)
+        terms = rewards.terms(self._reward_inputs(m, q, task), cfg.weights, self.episode_length)
         shaped = rewards.score(terms)
         reward = rewards.reward(shaped, task.prev_score, success, done, cfg.reward)
         task = task.replace(prev_score=shaped)
@@ -189,7 +209,7 @@ class BipedEnv(Env):
             "timeout": (timeout & ~success & ~fallen).astype(jnp.float32),
             "nonfinite": m["nonfinite"].astype(jnp.float32),
         }
-        info = {**state.info, "task": task, "truncation": metrics["timeout"]}
+        info = {**state.info, "task": task, "truncation": metrics["timeout"], "torso_xy": m["xy"]}
         return state.replace(
             pipeline_state=data,
             obs=self._observe(flags, data, m, q, task),
@@ -213,10 +233,6 @@ class BipedEnv(Env):
     )
 
     # -- pieces -----------------------------------------------------------------------------
-    @property
-    def _horizon(self) -> int:
-        return self.cfg.episode_length
-
     def _simulate(self, data: mjx.Data) -> tuple[mjx.Data, jax.Array]:
         """``substeps`` physics steps; returns the data and the motors' energy in joules."""
         dof = self.spec.dof_adr

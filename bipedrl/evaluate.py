@@ -1,0 +1,119 @@
+"""The paper's evaluation function: batched greedy episodes -> score, success, falls, energy, Q.
+
+The paper's normalised score is the reward of each episode's last step averaged over
+episodes; with terminal rewards of +1 (goal) and -1 (fall or timeout) it runs from -1 to 1.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env
+
+from bipedrl.dqn import Learner, Params
+
+Evaluator = Callable[[Params, jax.Array], dict[str, jax.Array]]
+
+
+def num_goals(env: Env) -> int:
+    """Goals of the environment's task (1 for environments without goals)."""
+    return int(getattr(env, "num_goals", 1))
+
+
+def make_evaluator(env: Env, learner: Learner, episodes_per_goal: int) -> Evaluator:
+    """A jittable ``evaluate(params, key) -> metrics`` over ``episodes_per_goal`` per goal.
+
+    Every goal of the task gets the same number of episodes (``env.reset_with_goal`` where the
+    environment has it); all episodes run in one batch until each is done or
+    ``env.episode_length`` actions have passed.
+
+    Returns metrics (scalars unless noted): ``score``, ``success_rate``, ``fall_rate``,
+    ``timeout_rate``, ``mean_steps_to_goal`` (over successful episodes; 0 when none),
+    ``energy_per_episode_j``, ``distance_m`` (mean straight-line travel of the torso, where
+    the environment reports it), ``q_mean`` (mean greedy Q of the actions taken),
+    ``episodes``, and ``success_by_goal`` ``(G,)``.
+    """
+    goals = num_goals(env)
+    n = goals * episodes_per_goal
+    goal_index = jnp.repeat(jnp.arange(goals, dtype=jnp.int32), episodes_per_goal)
+    horizon = int(env.episode_length)
+    step = jax.vmap(env.step)
+    if hasattr(env, "reset_with_goal"):
+        reset = jax.vmap(env.reset_with_goal)
+    else:
+        reset = jax.vmap(lambda k, _: env.reset(k))
+    zeros = jnp.zeros((n,), jnp.float32)
+
+    def evaluate(params: Params, key: jax.Array) -> dict[str, jax.Array]:
+        state = reset(jax.random.split(key, n), goal_index)
+        start = _torso_xy(state)
+        init = {
+            "state": state,
+            "active": jnp.ones((n,), bool),
+            "t": jnp.int32(0),
+            "steps": zeros,
+            "final": zeros,
+            "success": zeros,
+            "fall": zeros,
+            "timeout": zeros,
+            "energy": zeros,
+            "q_sum": zeros,
+            "end_xy": start,
+        }
+
+        def cond(c: dict) -> jax.Array:
+            return (c["t"] < horizon) & jnp.any(c["active"])
+
+        def body(c: dict) -> dict:
+            s, active = c["state"], c["active"]
+            q = learner.q_values(params, s.obs)
+            a = jnp.argmax(q, axis=-1).astype(jnp.int32)
+            q_taken = jnp.take_along_axis(q, a[:, None], axis=-1)[:, 0]
+            nxt = step(s, a)
+            ended = active & (nxt.done > 0)
+            live = active.astype(jnp.float32)
+            metric = lambda name: nxt.metrics.get(name, zeros)  # noqa: E731
+            xy = _torso_xy(nxt)
+            return {
+                "state": nxt,
+                "active": active & ~ended,
+                "t": c["t"] + 1,
+                "steps": c["steps"] + live,
+                "final": jnp.where(ended, nxt.reward, c["final"]),
+                "success": jnp.where(ended, metric("success"), c["success"]),
+                "fall": jnp.where(ended, metric("fall"), c["fall"]),
+                "timeout": jnp.where(ended, metric("timeout"), c["timeout"]),
+                "energy": c["energy"] + live * metric("energy_j"),
+                "q_sum": c["q_sum"] + live * q_taken,
+                "end_xy": jnp.where(active[:, None], xy, c["end_xy"]),
+            }
+
+        c = jax.lax.while_loop(cond, body, init)
+        success = c["success"]
+        wins = jnp.sum(success)
+        by_goal = jax.ops.segment_sum(success, goal_index, goals) / episodes_per_goal
+        return {
+            "score": jnp.mean(c["final"]),
+            "success_rate": jnp.mean(success),
+            "fall_rate": jnp.mean(c["fall"]),
+            "timeout_rate": jnp.mean(c["timeout"] + c["active"]),
+            "mean_steps_to_goal": jnp.sum(c["steps"] * success) / jnp.maximum(wins, 1.0),
+            "energy_per_episode_j": jnp.mean(c["energy"]),
+            "distance_m": jnp.mean(jnp.linalg.norm(c["end_xy"] - start, axis=-1)),
+            "q_mean": jnp.sum(c["q_sum"]) / jnp.maximum(jnp.sum(c["steps"]), 1.0),
+            "episodes": jnp.float32(n),
+            "success_by_goal": by_goal,
+        }
+
+    return evaluate
+
+
+def _torso_xy(state: object) -> jax.Array:
+    """``(N, 2)`` torso ground position from a batched Brax state (zeros for other envs)."""
+    info = getattr(state, "info", {})
+    xy = info.get("torso_xy") if isinstance(info, dict) else None
+    if xy is None:
+        return jnp.zeros((state.reward.shape[0], 2), jnp.float32)
+    return xy

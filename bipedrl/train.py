@@ -1,0 +1,440 @@
+"""The trainer: one jitted chunk of acting, stepping, storing and learning; a short host loop.
+
+A chunk is a ``lax.scan`` over ``loop.chunk_steps`` vector steps of: act (epsilon-greedy
+learner, or the previous generation's greedy policy plus a little noise) -> ``env.step`` on
+every environment -> replay ``add`` (the next observation from before the reset) ->
+auto-reset of finished episodes with fresh goals -> ``updates_per_step`` x (``sample`` ->
+``update``). It compiles once per stage and is reused for every chunk. Between chunks the host
+evaluates, logs and checkpoints; nothing large leaves the device.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+import shutil
+import time
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax.envs.base import Env, State
+from flax import struct
+
+from bipedrl import checkpoint, dqn, evaluate, replay
+from bipedrl import config as config_lib
+from bipedrl.config import StageConfig, TrainConfig
+from bipedrl.env import make_env
+from bipedrl.runlog import RunLogger
+
+
+@struct.dataclass
+class TrainState:
+    """Everything a chunk carries.
+
+    Attributes:
+        env_state: batched Brax state of ``num_envs`` environments.
+        buffer: the replay buffer.
+        learner: online and target parameters, optimiser state, update count.
+        key: raw ``uint32[2]`` PRNG key (split, never rebound to a constant).
+        transitions: environment transitions collected in this stage.
+        episodes: episodes finished in this stage.
+    """
+
+    env_state: State
+    buffer: replay.ReplayState
+    learner: dqn.DQNState
+    key: jax.Array
+    transitions: jax.Array
+    episodes: jax.Array
+
+
+class Chunk(NamedTuple):
+    """A compiled chunk and how many times its Python body was traced."""
+
+    run: Callable[[TrainState, Any], tuple[TrainState, dict[str, jax.Array]]]
+    traces: Callable[[], int]
+
+
+def learning_starts(cfg: TrainConfig) -> int:
+    """Transitions in the buffer before gradient updates begin."""
+    rows = cfg.replay.rows(cfg.loop.num_envs)
+    floor = max(cfg.dqn.random_steps, cfg.dqn.batch_size, cfg.dqn.n_step * cfg.loop.num_envs)
+    return min(floor, rows * cfg.loop.num_envs)
+
+
+def _where_done(done: jax.Array, fresh: Any, old: Any) -> Any:
+    def pick(x: jax.Array, y: jax.Array) -> jax.Array:
+        return jnp.where(done.reshape(done.shape + (1,) * (x.ndim - done.ndim)), x, y)
+
+    return jax.tree.map(pick, fresh, old)
+
+
+def make_chunk(
+    env: Env, learner: dqn.Learner, cfg: TrainConfig, stage: StageConfig, teacher: bool
+) -> Chunk:
+    """Build the jitted chunk of one stage.
+
+    Args:
+        env: a Brax-style environment with int actions and ``num_actions``.
+        learner: the learner.
+        cfg: the run configuration.
+        stage: the stage (its teacher settings).
+        teacher: whether a teacher's parameters act (generations after the first).
+
+    Returns:
+        A :class:`Chunk` whose ``run(state, teacher_params)`` donates ``state``.
+    """
+    n = cfg.loop.num_envs
+    d = cfg.dqn
+    starts = learning_starts(cfg)
+    reset = jax.vmap(env.reset)
+    step = jax.vmap(env.step)
+    traces = [0]
+
+    def updates(learner_state: dqn.DQNState, buffer: replay.ReplayState, key: jax.Array):
+        def one(ls: dqn.DQNState, k: jax.Array):
+            batch = replay.sample(buffer, k, d.batch_size, d.n_step, d.gamma)
+            return learner.update(ls, batch)
+
+        ls, m = jax.lax.scan(one, learner_state, jax.random.split(key, d.updates_per_step))
+        return ls, jax.tree.map(jnp.mean, m)
+
+    def vector_step(s: TrainState, teacher_params: Any):
+        key, k_act, k_teach, k_reset, k_upd = jax.random.split(s.key, 5)
+        obs = s.env_state.obs
+        eps = dqn.epsilon(d, s.transitions)
+        act = learner.act(s.learner.params.online, obs, k_act, eps)
+        if teacher:
+            taught = learner.act(teacher_params, obs, k_teach, stage.teacher_epsilon)
+            handed = (stage.handover_steps > 0) & (s.transitions >= stage.handover_steps)
+            late = learner.act(s.learner.params.online, obs, k_act, d.epsilon_end)
+            act = jnp.where(handed, late, taught)
+        nxt = step(s.env_state, act)
+        done = nxt.done > 0
+        trunc = nxt.info.get("truncation", jnp.zeros_like(nxt.done)) > 0
+        terminal = done & ~trunc if cfg.loop.bootstrap_on_timeout else done
+        buffer = replay.add(
+            s.buffer,
+            replay.Transition(
+                obs=obs,
+                action=act,
+                reward=nxt.reward.astype(jnp.float32),
+                next_obs=nxt.obs,
+                terminal=terminal,
+                done=done,
+            ),
+        )
+        env_state = _where_done(done, reset(jax.random.split(k_reset, n)), nxt)
+        ready = buffer.filled * n >= starts
+        zero_metrics = jax.tree.map(
+            lambda x: jnp.zeros(x.shape, x.dtype),
+            jax.eval_shape(updates, s.learner, buffer, k_upd)[1],
+        )
+        learner_state, m = jax.lax.cond(
+            ready,
+            lambda: updates(s.learner, buffer, k_upd),
+            lambda: (s.learner, zero_metrics),
+        )
+        metric = lambda name: jnp.sum(nxt.metrics.get(name, jnp.zeros_like(nxt.reward)) * done)  # noqa: E731
+        out = {
+            **m,
+            "updated": ready.astype(jnp.float32),
+            "epsilon": eps,
+            "reward": jnp.mean(nxt.reward),
+            "ended": jnp.sum(done.astype(jnp.float32)),
+            "ended_success": metric("success"),
+            "ended_fall": metric("fall"),
+            "ended_reward": jnp.sum(nxt.reward * done),
+            "nonfinite": jnp.sum(nxt.metrics.get("nonfinite", jnp.zeros_like(nxt.reward))),
+        }
+        new = TrainState(
+            env_state=env_state,
+            buffer=buffer,
+            learner=learner_state,
+            key=key,
+            transitions=s.transitions + n,
+            episodes=s.episodes + jnp.sum(done).astype(jnp.int32),
+        )
+        return new, out
+
+    def chunk(s: TrainState, teacher_params: Any):
+        traces[0] += 1
+        s, per_step = jax.lax.scan(
+            lambda c, _: vector_step(c, teacher_params), s, None, length=cfg.loop.chunk_steps
+        )
+        sums = ("ended", "ended_success", "ended_fall", "ended_reward", "nonfinite", "updated")
+        out = {k: jnp.sum(v) if k in sums else jnp.mean(v) for k, v in per_step.items()}
+        out["epsilon"] = per_step["epsilon"][-1]
+        # Losses averaged only over the steps that updated.
+        w = per_step["updated"]
+        for k in ("loss", "q_mean", "td_abs_mean", "grad_norm"):
+            if k in per_step:
+                out[k] = jnp.sum(per_step[k] * w) / jnp.maximum(jnp.sum(w), 1.0)
+        return s, out
+
+    return Chunk(run=jax.jit(chunk, donate_argnums=0), traces=lambda: traces[0])
+
+
+def init_state(
+    env: Env, learner: dqn.DQNState | None, learner_fns: dqn.Learner, cfg: TrainConfig, key
+) -> TrainState:
+    """A fresh :class:`TrainState`; ``learner`` replaces the freshly initialised learner."""
+    n = cfg.loop.num_envs
+    k_env, k_net, k_run = jax.random.split(key, 3)
+    env_state = jax.jit(jax.vmap(env.reset))(jax.random.split(k_env, n))
+    obs1 = jax.tree.map(lambda x: x[0], env_state.obs)
+    if learner is None:
+        learner = learner_fns.init(k_net, env_state.obs[:1])
+    example = replay.Transition(
+        obs=obs1,
+        action=jnp.zeros((), jnp.int32),
+        reward=jnp.zeros((), jnp.float32),
+        next_obs=obs1,
+        terminal=jnp.zeros((), bool),
+        done=jnp.zeros((), bool),
+    )
+    buffer = replay.init(example, cfg.replay.rows(n), n)
+    return TrainState(
+        env_state=env_state,
+        buffer=buffer,
+        learner=learner,
+        key=k_run,
+        transitions=jnp.int32(0),
+        episodes=jnp.int32(0),
+    )
+
+
+class StageResult(NamedTuple):
+    """What one stage left: its folder and the best evaluation's metrics."""
+
+    stage: int
+    task: str
+    path: pathlib.Path
+    best: dict[str, Any] | None
+
+
+class RunError(ValueError):
+    """A run directory that cannot be used as asked (exists, unwritable, incompatible)."""
+
+
+def prepare_run_dir(
+    cfg: TrainConfig | None, workdir: pathlib.Path | str, resume: bool, overwrite: bool
+) -> tuple[TrainConfig, pathlib.Path]:
+    """Check the run directory before anything is written; return the config to use.
+
+    Raises:
+        RunError: a directory that holds a run (without ``resume`` or ``overwrite``),
+            ``resume`` of a missing or different run, an unwritable location.
+    """
+    run_dir = pathlib.Path(workdir)
+    saved = run_dir / "config.json"
+    if resume and overwrite:
+        raise RunError("--resume and --overwrite cannot be used together")
+    if resume:
+        if not saved.is_file():
+            raise RunError(f"{run_dir}: nothing to resume (no config.json)")
+        old = checkpoint.read_config(run_dir)
+        if cfg is not None and cfg != old:
+            diff = _diff(config_lib.to_dict(old), config_lib.to_dict(cfg))
+            raise RunError(f"{run_dir}: --resume with a different config ({'; '.join(diff)})")
+        return old, run_dir
+    if cfg is None:
+        raise RunError("a config is needed unless resuming")
+    if run_dir.exists() and any(run_dir.iterdir()):
+        if not saved.is_file():
+            raise RunError(f"{run_dir}: exists, is not empty and is not a bipedrl run; not touched")
+        if not overwrite:
+            raise RunError(f"{run_dir}: already holds a run; use --resume or --overwrite")
+        shutil.rmtree(run_dir)
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        tmp = run_dir / "config.json.tmp"
+        tmp.write_text(config_lib.to_json(cfg))
+        tmp.replace(saved)
+    except OSError as e:
+        raise RunError(f"{run_dir}: cannot write the run directory ({e.strerror})") from e
+    return cfg, run_dir
+
+
+def _diff(a: dict, b: dict, prefix: str = "") -> list[str]:
+    out = []
+    for k in sorted(set(a) | set(b)):
+        x, y = a.get(k), b.get(k)
+        if isinstance(x, dict) and isinstance(y, dict):
+            out += _diff(x, y, f"{prefix}{k}.")
+        elif x != y:
+            out.append(f"{prefix}{k}: saved {x!r}, given {y!r}")
+    return out
+
+
+def stage_env(cfg: TrainConfig, stage: StageConfig) -> Env:
+    """The biped environment of a stage (the run's env config with the stage's task)."""
+    goals = cfg.env.goals if stage.task == cfg.env.task else ()
+    env_cfg = dataclasses.replace(cfg.env, task=stage.task, goals=goals)
+    return make_env(**{f.name: getattr(env_cfg, f.name) for f in dataclasses.fields(env_cfg)})
+
+
+def train(
+    cfg: TrainConfig | None,
+    workdir: pathlib.Path | str,
+    env: Env | None = None,
+    *,
+    resume: bool = False,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> list[StageResult]:
+    """Train every stage of ``cfg`` and leave a complete run directory.
+
+    Args:
+        cfg: the run configuration (``None`` with ``resume`` takes the saved one).
+        workdir: the run directory.
+        env: any Brax-style environment with int actions, ``num_actions`` and
+            ``episode_length`` (default: the biped of ``cfg.env`` with each stage's task).
+        resume: continue the run in ``workdir`` from its latest checkpoints.
+        overwrite: replace a run already in ``workdir``.
+        progress: show a progress line on stderr.
+
+    Returns:
+        One :class:`StageResult` per stage.
+    """
+    cfg, run_dir = prepare_run_dir(cfg, workdir, resume, overwrite)
+    root = jax.random.PRNGKey(cfg.loop.seed)
+    results: list[StageResult] = []
+    teacher_params = None
+    with RunLogger(run_dir, progress=progress) as log:
+        for index, stage in enumerate(cfg.stage_plan()):
+            result, teacher_params = _train_stage(
+                cfg, run_dir, index, stage, env, teacher_params, jax.random.fold_in(root, index), log
+            )
+            results.append(result)
+        log.plot()
+    return results
+
+
+def _train_stage(
+    cfg: TrainConfig,
+    run_dir: pathlib.Path,
+    index: int,
+    stage: StageConfig,
+    env: Env | None,
+    teacher_params: Any,
+    key: jax.Array,
+    log: RunLogger,
+) -> tuple[StageResult, Any]:
+    env = env if env is not None else stage_env(cfg, stage)
+    motors = int(getattr(env, "motors", 0))
+    learner = dqn.make_learner(cfg.dqn, int(env.num_actions), motors)
+    path = checkpoint.stage_dir(run_dir, index, stage.task)
+    ckpt = checkpoint.StageCheckpoints(path)
+    done_marker = path / "done.json"
+    try:
+        k_init, k_eval = jax.random.split(key)
+        state = init_state(env, None, learner, cfg, k_init)
+        if done_marker.is_file():
+            params, best = ckpt.restore_best(state.learner.params.online)
+            return StageResult(index, stage.task, path, best), params
+        if teacher_params is not None and stage.init_from_teacher:
+            start = dqn.OnlineAndTarget(
+                online=teacher_params, target=jax.tree.map(jnp.copy, teacher_params)
+            )
+            state = state.replace(learner=state.learner.replace(params=start))
+        state, evals, best_score = _resume(ckpt, state)
+        chunk = make_chunk(env, learner, cfg, stage, teacher=teacher_params is not None)
+        evaluator = jax.jit(evaluate.make_evaluator(env, learner, cfg.loop.eval_episodes))
+        teacher_arg = teacher_params if teacher_params is not None else jnp.zeros(())
+        log.start_stage(index, stage.task, stage.total_steps, int(state.transitions))
+        t0 = time.perf_counter()
+        t_last, n_last = t0, int(state.transitions)
+        next_eval = (int(state.transitions) // cfg.loop.eval_every + 1) * cfg.loop.eval_every
+        while int(state.transitions) < stage.total_steps:
+            state, m = chunk.run(state, teacher_arg)
+            m = jax.device_get(m)
+            transitions = int(state.transitions)
+            now = time.perf_counter()
+            sps = (transitions - n_last) / max(now - t_last, 1e-9)
+            t_last, n_last = now, transitions
+            _check_finite(m, state, ckpt)
+            row = {"train/" + k: float(v) for k, v in m.items()}
+            row["train/steps_per_s"] = sps
+            final = transitions >= stage.total_steps
+            if transitions >= next_eval or final:
+                next_eval = (transitions // cfg.loop.eval_every + 1) * cfg.loop.eval_every
+                ev = jax.device_get(evaluator(state.learner.params.online, jax.random.fold_in(k_eval, evals)))
+                evals += 1
+                ev_row = {"eval/" + k: _scalar(v) for k, v in ev.items()}
+                row.update(ev_row)
+                meta = {"transitions": transitions, "episodes": int(state.episodes), **ev_row}
+                if best_score is None or float(ev["score"]) > best_score:
+                    best_score = float(ev["score"])
+                    ckpt.save_best(transitions, state.learner.params.online, meta)
+                    row["eval/new_best"] = 1.0
+                ckpt.save_latest(
+                    transitions,
+                    _resumable(state),
+                    {"evals": evals, "best_score": best_score, **meta},
+                )
+            log.record(
+                stage=index,
+                task=stage.task,
+                transitions=transitions,
+                episodes=int(state.episodes),
+                wall_s=now - t0,
+                values=row,
+            )
+        done_marker.write_text(json.dumps({"best_score": best_score}))
+        params, best = ckpt.restore_best(state.learner.params.online)
+        log.end_stage()
+        return StageResult(index, stage.task, path, best), params
+    finally:
+        ckpt.close()
+
+
+def _scalar(v: Any) -> Any:
+    a = np.asarray(v)
+    return float(a) if a.ndim == 0 else a.tolist()
+
+
+def _resumable(state: TrainState) -> dict[str, Any]:
+    return {
+        "learner": state.learner,
+        "key": state.key,
+        "transitions": state.transitions,
+        "episodes": state.episodes,
+    }
+
+
+def _resume(
+    ckpt: checkpoint.StageCheckpoints, state: TrainState
+) -> tuple[TrainState, int, float | None]:
+    restored = ckpt.restore_latest(_resumable(state))
+    if restored is None:
+        return state, 0, None
+    saved, meta = restored
+    state = state.replace(
+        learner=saved["learner"],
+        key=saved["key"],
+        transitions=saved["transitions"],
+        episodes=saved["episodes"],
+    )
+    return state, int(meta["evals"]), meta["best_score"]
+
+
+class NonFiniteError(RuntimeError):
+    """Training produced a non-finite loss or parameters; the checkpoints were left as they were."""
+
+
+def _check_finite(m: dict[str, Any], state: TrainState, ckpt: checkpoint.StageCheckpoints) -> None:
+    bad = [k for k in ("loss", "q_mean", "grad_norm") if k in m and not np.isfinite(m[k])]
+    leaves = jax.tree.leaves(state.learner.params.online)
+    if not all(bool(jnp.all(jnp.isfinite(x))) for x in leaves):
+        bad.append("parameters")
+    if bad:
+        raise NonFiniteError(
+            f"non-finite {', '.join(bad)} at {int(state.transitions)} transitions; stopped. "
+            f"The last good checkpoints in {ckpt.path} are untouched. Try a lower "
+            "dqn.learning_rate or dqn.max_grad_norm > 0."
+        )
