@@ -14,8 +14,10 @@ def model(d):
     if d not in _M:
         _M[d] = mujoco.MjModel.from_xml_string(gen.build('x','x',DES[d],'0.02',30,4,0.5,0.01))
     return _M[d]
-def roll(d, rows):
+def roll(d, rows, noise=None):
     m = model(d); da = mujoco.MjData(m); mujoco.mj_resetDataKeyframe(m, da, 0)
+    if noise is not None:
+        da.qpos[7:] += np.random.default_rng(noise).uniform(-0.02, 0.02, m.nq - 7)
     lo, hi = m.jnt_range[m.actuator_trnid[:,0]].T
     tgt = np.zeros(m.nu); out = []
     for t in range(T):
@@ -25,7 +27,10 @@ def roll(d, rows):
         out.append((*da.xpos[1], np.arctan2(r[1,0], r[0,0]), np.arccos(np.clip(r[2,2],-1,1))))
     return np.array(out)
 def score(d, beh, rows):
-    o = roll(d, rows); yaw = np.unwrap(o[:,3]); x, y, z, tilt = o[:,0], o[:,1], o[:,2], o[:,4]
+    return min(score1(d, beh, rows, n) for n in NOISES)
+NOISES = [None, 7]
+def score1(d, beh, rows, noise):
+    o = roll(d, rows, noise); yaw = np.unwrap(o[:,3]); x, y, z, tilt = o[:,0], o[:,1], o[:,2], o[:,4]
     fall = (z < 0.18) | (tilt > np.deg2rad(50))
     if fall.any():
         return -1 + np.argmax(fall) / T

@@ -25,6 +25,7 @@ from brax.envs.base import Env, State
 from flax import struct
 
 from bipedrl import checkpoint, dqn, evaluate, replay
+from bipedrl.policy import write_env_spec
 from bipedrl import config as config_lib
 from bipedrl.config import StageConfig, TrainConfig
 from bipedrl.env import make_env
@@ -326,6 +327,7 @@ def _train_stage(
     log: RunLogger,
 ) -> tuple[StageResult, Any]:
     env = env if env is not None else stage_env(cfg, stage)
+    write_env_spec(run_dir, env)
     motors = int(getattr(env, "motors", 0))
     learner = dqn.make_learner(cfg.dqn, int(env.num_actions), motors)
     path = checkpoint.stage_dir(run_dir, index, stage.task)
@@ -348,22 +350,25 @@ def _train_stage(
         teacher_arg = teacher_params if teacher_params is not None else jnp.zeros(())
         log.start_stage(index, stage.task, stage.total_steps, int(state.transitions))
         t0 = time.perf_counter()
-        t_last, n_last = t0, int(state.transitions)
         next_eval = (int(state.transitions) // cfg.loop.eval_every + 1) * cfg.loop.eval_every
         while int(state.transitions) < stage.total_steps:
+            t_chunk = time.perf_counter()
             state, m = chunk.run(state, teacher_arg)
             m = jax.device_get(m)
             transitions = int(state.transitions)
             now = time.perf_counter()
-            sps = (transitions - n_last) / max(now - t_last, 1e-9)
-            t_last, n_last = now, transitions
             _check_finite(m, state, ckpt)
             row = {"train/" + k: float(v) for k, v in m.items()}
-            row["train/steps_per_s"] = sps
+            # The first chunk of a process includes compilation.
+            row["train/chunk_s"] = now - t_chunk
+            row["train/steps_per_s"] = cfg.loop.chunk_transitions() / (now - t_chunk)
             final = transitions >= stage.total_steps
             if transitions >= next_eval or final:
                 next_eval = (transitions // cfg.loop.eval_every + 1) * cfg.loop.eval_every
-                ev = jax.device_get(evaluator(state.learner.params.online, jax.random.fold_in(k_eval, evals)))
+                t_eval = time.perf_counter()
+                ev_key = jax.random.fold_in(k_eval, evals)
+                ev = jax.device_get(evaluator(state.learner.params.online, ev_key))
+                row["eval/seconds"] = time.perf_counter() - t_eval
                 evals += 1
                 ev_row = {"eval/" + k: _scalar(v) for k, v in ev.items()}
                 row.update(ev_row)

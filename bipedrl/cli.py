@@ -1,0 +1,197 @@
+"""``bipedrl`` command line: thin wrappers that parse, build a config and call the library.
+
+Exit codes: 0 success, 2 bad input (config, run directory, checkpoint), 3 training stopped on
+non-finite numbers, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import pathlib
+import sys
+from collections.abc import Sequence
+
+from bipedrl import config as config_lib
+
+EPILOG = "Exit codes: 0 ok, 2 bad input, 3 non-finite training, 130 interrupted."
+
+
+def _parser() -> argparse.ArgumentParser:
+    from bipedrl.env_config import TASK_NAMES
+    from bipedrl.robots import ROBOTS
+
+    p = argparse.ArgumentParser(prog="bipedrl", description=__doc__.splitlines()[0], epilog=EPILOG)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    t = sub.add_parser(
+        "train",
+        help="train a policy (a preset, optionally changed by --set)",
+        description="Train with DQN and write a run directory: config.json, metrics.jsonl, "
+        "tb/ (TensorBoard), per-stage best/ and latest/ Orbax checkpoints, curves.png.",
+        epilog=EPILOG,
+    )
+    t.add_argument("--preset", default="quick", choices=sorted(config_lib.PRESETS),
+                   help="starting configuration (default: %(default)s)")
+    t.add_argument("--robot", choices=ROBOTS, help="robot (default: the preset's, biped4)")
+    t.add_argument("--task", choices=TASK_NAMES,
+                   help="train this one task from scratch instead of the preset's curriculum")
+    t.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config field by its dotted name, e.g. dqn.learning_rate=3e-4 "
+                   "(repeatable; see docs/config.md)")
+    t.add_argument("-o", "--run-dir", type=pathlib.Path,
+                   help="run directory (default: runs/<preset>-<robot>-<task or curriculum>)")
+    t.add_argument("--resume", action="store_true",
+                   help="continue the run in --run-dir from its latest checkpoint")
+    t.add_argument("--overwrite", action="store_true",
+                   help="replace a run already in --run-dir")
+    t.add_argument("--quiet", action="store_true", help="no progress line")
+    t.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+
+    e = sub.add_parser(
+        "eval",
+        help="evaluate the best checkpoint of a run or a shipped policy",
+        description="Run greedy episodes of a policy and print the paper's evaluation figures.",
+        epilog=EPILOG,
+    )
+    e.add_argument("policy", help="run directory, or a shipped policy such as biped4/front")
+    e.add_argument("--task", choices=TASK_NAMES, help="task (default: the policy's own)")
+    e.add_argument("--goals", help='custom goals "x,y,heading_deg;..." (metres, degrees)')
+    e.add_argument("--episodes", type=int, default=10,
+                   help="episodes per goal (default: %(default)s)")
+    e.add_argument("--stage", type=int, help="which stage's best (default: the last)")
+    e.add_argument("--seed", type=int, default=0, help="evaluation seed (default: %(default)s)")
+    e.add_argument("--json", action="store_true", help="print the figures as JSON on stdout")
+
+    pl = sub.add_parser("plot", help="draw learning curves of one or more runs",
+                        description="Score, mean Q, success, falls, TD loss and steps/s.")
+    pl.add_argument("runs", nargs="+", type=pathlib.Path, help="run directories")
+    pl.add_argument("-o", "--out", type=pathlib.Path,
+                    help="PNG to write (default: <first run>/curves.png)")
+    return p
+
+
+def parse_goals(text: str) -> tuple[tuple[float, float, float], ...]:
+    """``"x,y,h;x,y,h"`` -> goals; a malformed entry raises ``ValueError`` naming it."""
+    goals = []
+    for i, part in enumerate(p for p in text.split(";") if p.strip()):
+        fields = part.split(",")
+        try:
+            if len(fields) != 3:
+                raise ValueError
+            goals.append(tuple(float(f) for f in fields))
+        except ValueError:
+            raise ValueError(
+                f"--goals entry {i} {part.strip()!r} must be x,y,heading_deg (three numbers)"
+            ) from None
+    if not goals:
+        raise ValueError(f"--goals {text!r} holds no goal; expected \"x,y,heading_deg;...\"")
+    return tuple(goals)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from bipedrl import training
+
+    cfg = None
+    if not args.resume:
+        cfg = config_lib.preset(args.preset)
+        if args.robot:
+            cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, robot=args.robot))
+        if args.task:
+            cfg = dataclasses.replace(
+                cfg, env=dataclasses.replace(cfg.env, task=args.task), stages=()
+            )
+        cfg = config_lib.with_overrides(cfg, args.overrides)
+    elif args.overrides or args.task or args.robot:
+        raise ValueError("--resume continues the saved config; drop --set, --task and --robot")
+    run_dir = args.run_dir
+    if run_dir is None:
+        if cfg is None:
+            raise ValueError("--resume needs --run-dir")
+        what = cfg.env.task if not cfg.stages else "-".join(s.task for s in cfg.stages)
+        run_dir = pathlib.Path("runs") / f"{args.preset}-{cfg.env.robot}-{what}"
+    results = training.train(
+        cfg, run_dir, resume=args.resume, overwrite=args.overwrite, progress=not args.quiet
+    )
+    summary = {
+        "run_dir": str(run_dir),
+        "stages": [{"stage": r.stage, "task": r.task, "best": r.best} for r in results],
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        for r in results:
+            best = r.best or {}
+            print(
+                f"stage {r.stage} {r.task}: best score {best.get('eval/score', float('nan')):+.3f}"
+                f", success {best.get('eval/success_rate', 0):.0%} at "
+                f"{best.get('transitions', 0):,} transitions"
+            )
+        print(f"run directory: {run_dir}")
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    import jax
+
+    from bipedrl import dqn, evaluate, policy, training
+
+    pol = policy.load_policy(args.policy, stage=args.stage)
+    if args.episodes < 1:
+        raise ValueError(f"--episodes={args.episodes} must be >= 1")
+    cfg = pol.config
+    task = args.task or pol.task
+    goals = parse_goals(args.goals) if args.goals else ()
+    env_cfg = dataclasses.replace(cfg.env, task="custom" if goals else task, goals=goals)
+    stage = config_lib.StageConfig(task=env_cfg.task, total_steps=1)
+    env = training.stage_env(dataclasses.replace(cfg, env=env_cfg), stage)
+    if (env.num_actions, env.observation_size) != (pol.num_actions, pol.observation_size):
+        raise ValueError(
+            f"{args.policy}: the policy was trained for {pol.num_actions} actions and "
+            f"{pol.observation_size} inputs; this environment has {env.num_actions} and "
+            f"{env.observation_size}"
+        )
+    learner = dqn.make_learner(cfg.dqn, pol.num_actions, pol.motors)
+    run = jax.jit(evaluate.make_evaluator(env, learner, args.episodes))
+    out = jax.device_get(run(pol.params, jax.random.PRNGKey(args.seed)))
+    figures = {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in out.items()}
+    figures = {"policy": str(args.policy), "task": env_cfg.task, **figures}
+    figures["episodes"] = int(figures["episodes"])
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        for k, v in figures.items():
+            print(f"{k:>22}: {v:.4g}" if isinstance(v, float) else f"{k:>22}: {v}")
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from bipedrl import plotting
+
+    out = args.out or args.runs[0] / "curves.png"
+    print(plotting.plot_runs(args.runs, out))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``bipedrl`` command."""
+    args = _parser().parse_args(argv)
+    from bipedrl.training import NonFiniteError
+
+    handlers = {"train": _train, "eval": _eval, "plot": _plot}
+    try:
+        return handlers[args.command](args)
+    except NonFiniteError as e:
+        print(f"bipedrl: error: {e}", file=sys.stderr)
+        return 3
+    except (ValueError, FileNotFoundError) as e:
+        print(f"bipedrl: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("bipedrl: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

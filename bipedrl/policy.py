@@ -1,0 +1,125 @@
+"""Stand-alone policies: the best parameters of a run (or a shipped policy) as ``obs -> action``."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from bipedrl import checkpoint, dqn
+from bipedrl.config import TrainConfig
+
+#: Shipped policies live in ``bipedrl/policies/<robot>/<task>/`` (each a run directory).
+POLICIES_DIR = pathlib.Path(__file__).parent / "policies"
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Policy:
+    """A greedy policy; call it with observations ``(D,)`` or ``(B, D)`` for actions ``()`` or
+    ``(B,)`` (int32). It works inside ``jax.jit`` and ``jax.vmap``.
+
+    Attributes:
+        params: the online network's parameters.
+        config: the run's configuration.
+        stage: the stage whose best parameters these are.
+        task: that stage's task.
+        num_actions: joint actions.
+        motors: the robot's motors (0 for environments without).
+        observation_size: inputs the network takes.
+        meta: the evaluation metrics saved with the parameters.
+    """
+
+    params: Any
+    config: TrainConfig
+    stage: int
+    task: str
+    num_actions: int
+    motors: int
+    observation_size: int
+    meta: dict[str, Any]
+
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        learner = dqn.make_learner(self.config.dqn, self.num_actions, self.motors)
+        obs = jnp.asarray(obs)
+        if obs.ndim == 1:
+            return learner.greedy(self.params, obs[None])[0]
+        return learner.greedy(self.params, obs)
+
+
+def resolve(name_or_dir: str | pathlib.Path) -> pathlib.Path:
+    """A run directory, or the folder of a shipped policy named ``robot/task``."""
+    path = pathlib.Path(name_or_dir)
+    if (path / "config.json").is_file():
+        return path
+    shipped = POLICIES_DIR / str(name_or_dir)
+    if (shipped / "config.json").is_file():
+        return shipped
+    names = sorted(
+        f"{p.parent.parent.name}/{p.parent.name}" for p in POLICIES_DIR.glob("*/*/config.json")
+    )
+    raise checkpoint.CheckpointError(
+        f"{name_or_dir}: neither a run directory (no config.json) nor a shipped policy"
+        + (f" (shipped: {', '.join(names)})" if names else "")
+    )
+
+
+def write_env_spec(run_dir: pathlib.Path, env: Any) -> None:
+    """Record the action and observation sizes the run's networks were built for."""
+    spec = {
+        "num_actions": int(env.num_actions),
+        "motors": int(getattr(env, "motors", 0)),
+        "observation_size": int(env.observation_size),
+    }
+    (pathlib.Path(run_dir) / "env.json").write_text(json.dumps(spec))
+
+
+def load_policy(name_or_dir: str | pathlib.Path, stage: int | None = None) -> Policy:
+    """The best evaluated parameters of a run as a stand-alone :class:`Policy`.
+
+    Args:
+        name_or_dir: a run directory, or a shipped policy's name such as ``"biped4/front"``.
+        stage: which stage's best (default: the last stage that has one).
+
+    Raises:
+        CheckpointError: missing, damaged or foreign run or checkpoint.
+    """
+    run_dir = resolve(name_or_dir)
+    cfg = checkpoint.read_config(run_dir)
+    spec_path = run_dir / "env.json"
+    if not spec_path.is_file():
+        raise checkpoint.CheckpointError(f"{run_dir}: no env.json (training never started?)")
+    spec = json.loads(spec_path.read_text())
+    plan = cfg.stage_plan()
+    indices = [stage] if stage is not None else list(range(len(plan)))[::-1]
+    learner = dqn.make_learner(cfg.dqn, spec["num_actions"], spec["motors"])
+    like = jax.eval_shape(
+        lambda: learner.init(jax.random.PRNGKey(0), jnp.zeros((1, spec["observation_size"])))
+    ).params.online
+    for i in indices:
+        if not 0 <= i < len(plan):
+            raise checkpoint.CheckpointError(f"stage={i} is out of range; the run has {len(plan)}")
+        path = checkpoint.stage_dir(run_dir, i, plan[i].task)
+        if not (path / "best").is_dir():
+            continue
+        ckpt = checkpoint.StageCheckpoints(path)
+        try:
+            if ckpt.best_meta() is None:
+                continue
+            params, meta = ckpt.restore_best(like)
+        finally:
+            ckpt.close()
+        return Policy(
+            params=params,
+            config=cfg,
+            stage=i,
+            task=plan[i].task,
+            num_actions=spec["num_actions"],
+            motors=spec["motors"],
+            observation_size=spec["observation_size"],
+            meta=meta,
+        )
+    raise checkpoint.CheckpointError(f"{run_dir}: no best checkpoint in any stage yet")
