@@ -28,7 +28,7 @@ def roll(d, rows, noise=None):
     return np.array(out)
 def score(d, beh, rows):
     return min(score1(d, beh, rows, n) for n in NOISES)
-NOISES = [None, 7]
+NOISES = [None, 7] if os.environ.get("ROBUST", "1") == "1" else [None]
 def score1(d, beh, rows, noise):
     o = roll(d, rows, noise); yaw = np.unwrap(o[:,3]); x, y, z, tilt = o[:,0], o[:,1], o[:,2], o[:,4]
     fall = (z < 0.18) | (tilt > np.deg2rad(50))

@@ -1,18 +1,19 @@
 """Scripted open-loop gaits: one period of joint actions per robot and behaviour.
 
-Each gait is written as a list of *phases*. A phase says how many action steps each motor's
-target moves (signed) and how many hold actions follow; it expands into direction rows where
-every motor moves one ``action_step`` per action until it has done its share, and each row is
-one joint action built with :func:`bipedrl.actions.encode`. Motor order is the ``<actuator>``
-order of the robot's MJCF (see ``docs/robots.md``).
+Each gait is a table of per-motor direction rows (-1 lower, 0 hold, +1 raise the motor's
+target by ``action_step``), one row per 0.1 s action, in the robot's motor order (the
+``<actuator>`` order of its MJCF, named above each table). Rows become joint-action indices
+with :func:`bipedrl.actions.encode`.
 
-These are the behaviours the agent learns; the tests check that each gait, run open loop on
-:mod:`bipedrl.reference`, moves the robot the way it is named.
+The periods were found by a cross-entropy search over 16-row direction tables on
+:mod:`bipedrl.reference` (scored on displacement, heading, drift, falls, with and without
+reset noise) and then checked with the tests; they are open loop and exploit stance-foot
+friction (the unloaded foot slides), see ``docs/robots.md``. The robots are mirror-symmetric
+about their sagittal plane, so ``right``/``turn_right`` (or ``left``) are the mirror images of
+the other side: swap the legs' motors and negate the yaw and roll directions.
 """
 
 from __future__ import annotations
-
-from collections.abc import Sequence
 
 import numpy as np
 
@@ -21,29 +22,205 @@ from bipedrl import _validate, actions
 #: Behaviour names, in the order the environment lists them.
 BEHAVIOURS: tuple[str, ...] = ("forward", "backward", "left", "right", "turn_left", "turn_right")
 
-Phase = tuple[Sequence[int], int]
+# fmt: off
+# biped4 motors: r_hip_yaw, r_ankle_roll, l_hip_yaw, l_ankle_roll.
+_BIPED4_FORWARD = (
+        (-1, +1, -1, -1),
+        (+1,  0,  0,  0),
+        (-1, -1,  0, +1),
+        ( 0, +1, +1,  0),
+        ( 0, -1,  0, -1),
+        (+1,  0, +1,  0),
+        (-1,  0, +1, -1),
+        ( 0,  0, +1, -1),
+        ( 0,  0,  0, -1),
+        (-1, +1,  0,  0),
+        (-1, +1,  0, -1),
+        ( 0, -1,  0, +1),
+        (-1, +1,  0,  0),
+        (+1, +1, +1,  0),
+        (-1,  0, -1,  0),
+        (+1, +1, +1, +1),
+)
+_BIPED4_BACKWARD = (
+        (+1,  0, -1, -1),
+        ( 0,  0, +1, -1),
+        (+1, +1,  0, -1),
+        ( 0,  0,  0, -1),
+        ( 0, +1, +1,  0),
+        (+1,  0, -1,  0),
+        ( 0,  0, -1, -1),
+        (-1, +1, -1, +1),
+        ( 0,  0,  0, -1),
+        ( 0, +1, +1, -1),
+        ( 0, +1, -1, +1),
+        (-1, +1,  0,  0),
+        (+1,  0,  0, -1),
+        (+1,  0,  0, -1),
+        ( 0,  0,  0, -1),
+        ( 0, +1, +1, -1),
+)
+_BIPED4_RIGHT = (
+        (-1, +1, -1, -1),
+        (+1, +1,  0, -1),
+        (-1,  0, +1, -1),
+        (-1,  0,  0,  0),
+        (-1, +1, -1,  0),
+        (-1,  0, +1, -1),
+        ( 0, +1, -1, -1),
+        (-1,  0,  0,  0),
+        (-1,  0, -1, -1),
+        (+1,  0,  0, -1),
+        (+1, +1, +1, -1),
+        ( 0, -1, -1, +1),
+        (-1, +1, +1, +1),
+        (-1, +1, -1, -1),
+        (+1, -1, +1, -1),
+        ( 0, +1, +1, -1),
+)
+_BIPED4_TURN_LEFT = (
+        (-1, +1, +1,  0),
+        (-1, +1, -1,  0),
+        (+1, -1, -1, -1),
+        ( 0, +1, -1, -1),
+        (-1,  0, +1,  0),
+        (+1,  0, -1,  0),
+        (-1, +1,  0,  0),
+        ( 0,  0, -1, -1),
+        (-1,  0,  0, -1),
+        (-1,  0,  0,  0),
+        (-1,  0,  0, -1),
+        ( 0,  0, -1,  0),
+        (+1, +1, -1, -1),
+        ( 0,  0,  0, -1),
+        (-1, -1, +1, +1),
+        (+1, +1, -1, +1),
+)
+
+# biped6 motors: r_hip_yaw, r_hip_roll, r_ankle_roll, l_hip_yaw, l_hip_roll, l_ankle_roll.
+_BIPED6_BACKWARD = (
+        (-1,  0, +1, -1,  0, -1),
+        (+1,  0, +1,  0,  0, -1),
+        (-1,  0,  0, +1,  0, -1),
+        (-1,  0,  0,  0,  0,  0),
+        (-1,  0, +1, -1,  0,  0),
+        (-1,  0,  0, +1,  0, -1),
+        ( 0,  0, +1, -1,  0, -1),
+        (-1,  0,  0,  0,  0,  0),
+        (-1,  0,  0, -1,  0, -1),
+        (+1,  0,  0,  0,  0, -1),
+        (+1,  0, +1, +1,  0, -1),
+        ( 0,  0, -1, -1,  0, +1),
+        (-1,  0, +1, +1,  0, +1),
+        (-1,  0, +1, -1,  0, -1),
+        (+1,  0, -1, +1,  0, -1),
+        ( 0,  0, +1, +1,  0, -1),
+)
+_BIPED6_LEFT = (
+        ( 0, -1, +1, -1, +1, +1),
+        (-1, -1,  0, -1, +1, -1),
+        ( 0,  0,  0, +1,  0, -1),
+        ( 0, -1, +1, -1,  0, +1),
+        ( 0, -1, +1, +1, +1, -1),
+        ( 0,  0,  0,  0, +1, +1),
+        ( 0, -1, +1,  0,  0, +1),
+        (-1, -1, +1,  0,  0,  0),
+        (+1, +1, +1,  0, +1,  0),
+        (+1, +1,  0, +1, +1,  0),
+        ( 0,  0, +1, +1,  0,  0),
+        (-1, -1,  0, -1, +1, +1),
+        (-1, +1, -1, +1, -1,  0),
+        (-1, -1, +1, -1,  0,  0),
+        (-1, -1, +1, -1, +1, +1),
+        (-1, +1, +1, -1, +1, +1),
+)
+_BIPED6_TURN_LEFT = (
+        (+1, -1, +1,  0,  0,  0),
+        ( 0,  0,  0,  0,  0, -1),
+        (+1,  0, +1,  0, +1,  0),
+        (+1, +1,  0, -1,  0, +1),
+        ( 0, -1, -1, +1, +1, +1),
+        (-1,  0,  0, +1, +1, -1),
+        ( 0,  0,  0, +1,  0, +1),
+        ( 0, +1, +1, +1,  0, -1),
+        (-1,  0, -1, +1, +1, -1),
+        (+1, -1,  0,  0, -1, +1),
+        (+1, -1, +1, +1, -1,  0),
+        ( 0, +1, +1, -1, +1,  0),
+        (+1,  0, -1, -1,  0, -1),
+        (+1,  0, -1,  0, +1, +1),
+        (+1,  0, -1,  0, -1, -1),
+        (-1, -1,  0, -1, -1, +1),
+)
+_BIPED6_FORWARD = (
+        (+1, -1, +1, -1, +1, -1),
+        ( 0,  0,  0, +1, +1, +1),
+        (+1, -1, -1,  0, +1,  0),
+        ( 0, +1, -1,  0,  0, -1),
+        (-1, -1, +1, +1, +1,  0),
+        ( 0, -1,  0,  0, -1,  0),
+        ( 0, -1, -1, -1, -1,  0),
+        (-1,  0, -1, +1, +1, +1),
+        (+1,  0,  0, +1, +1,  0),
+        (+1,  0, +1, -1, +1, -1),
+        (+1,  0, +1, +1,  0, -1),
+        ( 0, -1, -1, +1, +1,  0),
+        ( 0,  0, +1, -1,  0,  0),
+        (+1,  0,  0,  0,  0,  0),
+        (+1, -1,  0, +1, -1, -1),
+        ( 0, -1, +1, +1,  0,  0),
+)
+# fmt: on
+
+#: Robot -> (permutation of motors, sign) that maps a gait onto its mirror image.
+_MIRROR: dict[str, tuple[tuple[int, ...], tuple[int, ...]]] = {
+    "biped4": ((2, 3, 0, 1), (-1, -1, -1, -1)),
+    "biped6": ((3, 4, 5, 0, 1, 2), (-1, -1, -1, -1, -1, -1)),
+}
 
 
-def _rows(phases: Sequence[Phase]) -> np.ndarray:
-    """Expand phases into one period of joint-action indices.
-
-    Args:
-        phases: ``(moves, hold)`` pairs; ``moves`` is ``(M,)`` signed step counts per motor,
-            ``hold`` the number of hold actions appended after the moves.
-
-    Returns:
-        int64 array ``(T,)`` of joint-action indices.
-    """
-    out: list[int] = []
-    for moves, hold in phases:
-        m = np.asarray(moves, dtype=np.int64)
-        for i in range(int(np.abs(m).max(initial=0))):
-            out.append(actions.encode(np.where(np.abs(m) > i, np.sign(m), 0)))
-        out.extend([actions.hold(m.size)] * hold)
-    return np.asarray(out, dtype=np.int64)
+def _mirror(robot: str, rows: tuple[tuple[int, ...], ...]) -> tuple[tuple[int, ...], ...]:
+    """Mirror direction rows about the sagittal plane (legs swapped, yaw and roll negated)."""
+    perm, sign = _MIRROR[robot]
+    return tuple(tuple(r[p] * s for p, s in zip(perm, sign, strict=True)) for r in rows)
 
 
-GAITS: dict[str, dict[str, np.ndarray]] = {}
+def _encode(rows: tuple[tuple[int, ...], ...]) -> np.ndarray:
+    """Direction rows ``(T, M)`` -> int64 joint-action indices ``(T,)``."""
+    return np.array([actions.encode(r) for r in rows], dtype=np.int64)
+
+
+def _table(robot: str, rows: dict[str, tuple[tuple[int, ...], ...]]) -> dict[str, np.ndarray]:
+    full = dict(rows)
+    for a, b in (("left", "right"), ("turn_left", "turn_right")):
+        if a not in full:
+            full[a] = _mirror(robot, full[b])
+        if b not in full:
+            full[b] = _mirror(robot, full[a])
+    return {behaviour: _encode(full[behaviour]) for behaviour in BEHAVIOURS}
+
+
+#: Robot -> behaviour -> one period of joint-action indices (int64 array).
+GAITS: dict[str, dict[str, np.ndarray]] = {
+    "biped4": _table(
+        "biped4",
+        {
+            "forward": _BIPED4_FORWARD,
+            "backward": _BIPED4_BACKWARD,
+            "right": _BIPED4_RIGHT,
+            "turn_left": _BIPED4_TURN_LEFT,
+        },
+    ),
+    "biped6": _table(
+        "biped6",
+        {
+            "forward": _BIPED6_FORWARD,
+            "backward": _BIPED6_BACKWARD,
+            "left": _BIPED6_LEFT,
+            "turn_left": _BIPED6_TURN_LEFT,
+        },
+    ),
+}
 
 
 def gait_actions(robot: str, behaviour: str, n: int) -> np.ndarray:
@@ -60,5 +237,4 @@ def gait_actions(robot: str, behaviour: str, n: int) -> np.ndarray:
     _validate.choice("robot", robot, tuple(GAITS))
     _validate.choice("behaviour", behaviour, BEHAVIOURS)
     _validate.number("n", n, low=0, integer=True)
-    period = GAITS[robot][behaviour]
-    return np.resize(period, n).astype(np.int64)
+    return np.resize(GAITS[robot][behaviour], n).astype(np.int64)

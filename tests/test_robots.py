@@ -54,11 +54,12 @@ def test_only_feet_and_torso_touch_the_floor(robot: str) -> None:
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
         if hits:
             assert model.geom_bodyid[g] == torso or name.endswith("_foot"), name
-        assert model.geom_type[g] in (
+        allowed = (
             mujoco.mjtGeom.mjGEOM_BOX,
             mujoco.mjtGeom.mjGEOM_CAPSULE,
             mujoco.mjtGeom.mjGEOM_SPHERE,
-        ), name
+        )
+        assert int(model.geom_type[g]) in {int(t) for t in allowed}, name
 
 
 @pytest.mark.parametrize("robot", robots.ROBOTS)

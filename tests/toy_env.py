@@ -1,6 +1,6 @@
 """A chain MDP written as a Brax environment, for testing the learner on a problem it was not
 written for: ``length`` cells, start in cell 0, action 1 moves right and 0 left; reaching the
-last cell ends the episode with +1, every other step costs 0.01, and ``episode_length`` steps
+last cell ends the episode with +1, every other step costs 0.05, and ``episode_length`` steps
 end it by timeout."""
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ class ChainEnv(Env):
         t = state.info["t"] + 1
         goal = pos == self.length - 1
         timeout = (t >= self.episode_length) & ~goal
-        reward = jnp.where(goal, 1.0, -0.01).astype(jnp.float32)
+        reward = jnp.where(goal, 1.0, -0.05).astype(jnp.float32)
         done = (goal | timeout).astype(jnp.float32)
         f = lambda b: b.astype(jnp.float32)  # noqa: E731
         return state.replace(

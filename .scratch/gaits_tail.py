@@ -1,0 +1,67 @@
+
+#: Robot -> (permutation of motors, sign) that maps a gait onto its mirror image.
+_MIRROR: dict[str, tuple[tuple[int, ...], tuple[int, ...]]] = {
+    "biped4": ((2, 3, 0, 1), (-1, -1, -1, -1)),
+    "biped6": ((3, 4, 5, 0, 1, 2), (-1, -1, -1, -1, -1, -1)),
+}
+
+
+def _mirror(robot: str, rows: tuple[tuple[int, ...], ...]) -> tuple[tuple[int, ...], ...]:
+    """Mirror direction rows about the sagittal plane (legs swapped, yaw and roll negated)."""
+    perm, sign = _MIRROR[robot]
+    return tuple(tuple(r[p] * s for p, s in zip(perm, sign, strict=True)) for r in rows)
+
+
+def _encode(rows: tuple[tuple[int, ...], ...]) -> np.ndarray:
+    """Direction rows ``(T, M)`` -> int64 joint-action indices ``(T,)``."""
+    return np.array([actions.encode(r) for r in rows], dtype=np.int64)
+
+
+def _table(robot: str, rows: dict[str, tuple[tuple[int, ...], ...]]) -> dict[str, np.ndarray]:
+    full = dict(rows)
+    for a, b in (("left", "right"), ("turn_left", "turn_right")):
+        if a not in full:
+            full[a] = _mirror(robot, full[b])
+        if b not in full:
+            full[b] = _mirror(robot, full[a])
+    return {behaviour: _encode(full[behaviour]) for behaviour in BEHAVIOURS}
+
+
+#: Robot -> behaviour -> one period of joint-action indices (int64 array).
+GAITS: dict[str, dict[str, np.ndarray]] = {
+    "biped4": _table(
+        "biped4",
+        {
+            "forward": _BIPED4_FORWARD,
+            "backward": _BIPED4_BACKWARD,
+            "right": _BIPED4_RIGHT,
+            "turn_left": _BIPED4_TURN_LEFT,
+        },
+    ),
+    "biped6": _table(
+        "biped6",
+        {
+            "forward": _BIPED6_FORWARD,
+            "backward": _BIPED6_BACKWARD,
+            "left": _BIPED6_LEFT,
+            "turn_left": _BIPED6_TURN_LEFT,
+        },
+    ),
+}
+
+
+def gait_actions(robot: str, behaviour: str, n: int) -> np.ndarray:
+    """The gait ``behaviour`` of ``robot`` tiled to ``n`` actions.
+
+    Args:
+        robot: robot name, a key of :data:`GAITS`.
+        behaviour: one of :data:`BEHAVIOURS`.
+        n: number of actions, ``>= 0``.
+
+    Returns:
+        int64 array ``(n,)`` of joint-action indices, the period repeated from its start.
+    """
+    _validate.choice("robot", robot, tuple(GAITS))
+    _validate.choice("behaviour", behaviour, BEHAVIOURS)
+    _validate.number("n", n, low=0, integer=True)
+    return np.resize(GAITS[robot][behaviour], n).astype(np.int64)

@@ -1,0 +1,198 @@
+"""The trainer on a chain MDP it was not written for: it learns, compiles once, is
+deterministic per seed, checkpoints the best only when better, resumes, and refuses bad runs."""
+
+from __future__ import annotations
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from bipedrl import checkpoint, config, dqn, evaluate, load_policy, training
+from bipedrl.runlog import RunLogger
+
+from .toy_env import ChainEnv
+
+CHAIN = 8
+
+
+def _cfg(seed: int = 0, total: int = 8000, **loop) -> config.TrainConfig:
+    return config.TrainConfig(
+        dqn=config.DQNConfig(
+            hidden=(32, 32), learning_rate=3e-3, batch_size=64, target_period=50,
+            epsilon_decay_steps=3000, random_steps=500,
+        ),
+        replay=config.ReplayConfig(capacity=4000),
+        loop=config.LoopConfig(
+            num_envs=8, total_steps=total, chunk_steps=50, eval_every=2000, eval_episodes=4,
+            seed=seed, **loop,
+        ),
+    )
+
+
+def _rows(run_dir):
+    return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+
+
+def _evals(run_dir):
+    keep = lambda k: k.startswith("eval/") and k != "eval/seconds"  # noqa: E731
+    return [{k: v for k, v in r.items() if keep(k)} for r in _rows(run_dir) if "eval/score" in r]
+
+
+@pytest.fixture(scope="module")
+def chain_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("chain") / "run"
+    results = training.train(_cfg(), run_dir, env=ChainEnv(CHAIN), progress=False)
+    return run_dir, results
+
+
+def test_learns_the_chain_to_the_optimal_greedy_return(chain_run):
+    run_dir, results = chain_run
+    assert results[0].best["eval/success_rate"] == 1.0
+    last = _evals(run_dir)[-1]
+    assert last["eval/success_rate"] == 1.0
+    assert last["eval/mean_steps_to_goal"] == CHAIN - 1, "the greedy policy takes the shortest path"
+    assert last["eval/score"] == pytest.approx(1.0)
+
+
+def test_run_directory_is_complete(chain_run):
+    run_dir, _ = chain_run
+    for name in ("config.json", "env.json", "metrics.jsonl", "curves.png", "tb"):
+        assert (run_dir / name).exists(), name
+    stage = run_dir / "stage0-front"
+    assert (stage / "best").is_dir() and (stage / "latest").is_dir()
+    assert config.from_json((run_dir / "config.json").read_text()) == _cfg()
+
+
+def test_best_is_replaced_only_when_the_score_is_higher(chain_run):
+    run_dir, results = chain_run
+    evals = _evals(run_dir)
+    scores = [e["eval/score"] for e in evals]
+    first_max = int(np.argmax(scores))
+    assert results[0].best["eval/score"] == max(scores)
+    assert results[0].best["transitions"] == 2000 * (first_max + 1)
+    marked = [i for i, e in enumerate(evals) if e.get("eval/new_best")]
+    running = [i for i, s in enumerate(scores) if s > max(scores[:i], default=-np.inf)]
+    assert marked == running
+
+
+def test_load_policy_picks_the_trainers_actions(chain_run):
+    run_dir, _ = chain_run
+    policy = load_policy(run_dir)
+    env = ChainEnv(CHAIN)
+    learner = dqn.make_learner(policy.config.dqn, env.num_actions, 0)
+    ckpt = checkpoint.StageCheckpoints(run_dir / "stage0-front")
+    params, _ = ckpt.restore_best(policy.params)
+    ckpt.close()
+    obs = jnp.stack([env._obs(jnp.int32(p), jnp.int32(0)) for p in range(CHAIN)])
+    np.testing.assert_array_equal(jax.jit(policy)(obs), learner.greedy(params, obs))
+    assert int(policy(obs[0])) == 1, "the learned policy moves right"
+
+
+def test_same_seed_same_metrics_other_seed_differs(chain_run, tmp_path):
+    run_dir, _ = chain_run
+    again = training.train(_cfg(), tmp_path / "again", env=ChainEnv(CHAIN), progress=False)
+    assert _evals(tmp_path / "again") == _evals(run_dir)
+    other = training.train(_cfg(seed=1), tmp_path / "other", env=ChainEnv(CHAIN), progress=False)
+    a = [r["train/loss"] for r in _rows(run_dir)]
+    b = [r["train/loss"] for r in _rows(tmp_path / "other")]
+    assert a != b
+    assert again[0].best == chain_run[1][0].best
+    assert other[0].best is not None
+
+
+def test_the_chunk_is_traced_once():
+    cfg = _cfg()
+    env = ChainEnv(CHAIN)
+    learner = dqn.make_learner(cfg.dqn, env.num_actions, 0)
+    stage = cfg.stage_plan()[0]
+    chunk = training.make_chunk(env, learner, cfg, stage, teacher=False)
+    state = training.init_state(env, None, learner, cfg, jax.random.PRNGKey(0))
+    for _ in range(6):
+        state, m = chunk.run(state, jnp.zeros(()))
+    assert chunk.traces() == 1
+    assert int(state.transitions) == 6 * cfg.loop.chunk_transitions()
+    assert float(m["updated"]) > 0
+
+
+def test_generation_learns_from_its_teacher(chain_run, tmp_path):
+    """Stage 1 acts with stage 0's greedy policy (+1 % noise) and learns a new network."""
+    cfg = _cfg()
+    cfg = config.TrainConfig(
+        dqn=cfg.dqn, replay=cfg.replay, loop=cfg.loop,
+        stages=(config.StageConfig("front", 8000), config.StageConfig("three", 4000)),
+    )
+    results = training.train(cfg, tmp_path / "gen", env=ChainEnv(CHAIN), progress=False)
+    assert [r.stage for r in results] == [0, 1]
+    assert results[1].best["eval/success_rate"] == 1.0
+    rows = [r for r in _rows(tmp_path / "gen") if r["stage"] == 1]
+    # The teacher is near-greedy, so episodes end quickly from the first chunk on.
+    assert rows[0]["train/ended_success"] > 0
+    assert (tmp_path / "gen" / "stage1-three" / "best").is_dir()
+
+
+def test_resume_continues_after_an_interruption(tmp_path, monkeypatch):
+    cfg = _cfg(total=6000)
+    run_dir = tmp_path / "run"
+    original = RunLogger.record
+
+    def interrupt(self, **kw):
+        original(self, **kw)
+        if kw["transitions"] >= 4000:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(RunLogger, "record", interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        training.train(cfg, run_dir, env=ChainEnv(CHAIN), progress=False)
+    monkeypatch.setattr(RunLogger, "record", original)
+    with pytest.raises(training.RunError, match="already holds a run"):
+        training.train(cfg, run_dir, env=ChainEnv(CHAIN), progress=False)
+    results = training.train(None, run_dir, env=ChainEnv(CHAIN), resume=True, progress=False)
+    rows = _rows(run_dir)
+    steps = [r["transitions"] for r in rows]
+    assert steps[-1] == 6000
+    resumed_from = steps.index(4000) + 1
+    assert steps[resumed_from] == 4400, "resumes from the checkpoint at 4000, not from 0"
+    assert results[0].best is not None
+
+
+def test_checkpoint_round_trip_gives_identical_pytrees(tmp_path):
+    cfg = _cfg()
+    env = ChainEnv(CHAIN)
+    learner = dqn.make_learner(cfg.dqn, env.num_actions, 0)
+    state = training.init_state(env, None, learner, cfg, jax.random.PRNGKey(3))
+    ckpt = checkpoint.StageCheckpoints(tmp_path / "s")
+    saved = training._resumable(state)
+    ckpt.save_latest(7, saved, {"evals": 1, "best_score": 0.5})
+    restored, meta = ckpt.restore_latest(saved)
+    ckpt.close()
+    assert meta["best_score"] == 0.5
+    assert jax.tree.structure(restored) == jax.tree.structure(saved)
+    for a, b in zip(jax.tree.leaves(restored), jax.tree.leaves(saved), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_bad_run_directories_are_refused_and_left_untouched(tmp_path):
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    with pytest.raises(training.RunError, match="not a bipedrl run"):
+        training.train(_cfg(), foreign, env=ChainEnv(CHAIN), progress=False)
+    assert (foreign / "notes.txt").read_text() == "mine"
+    with pytest.raises(training.RunError, match="nothing to resume"):
+        training.train(None, tmp_path / "missing", resume=True, progress=False)
+    with pytest.raises(checkpoint.CheckpointError, match="no config.json"):
+        load_policy(foreign)
+
+
+def test_evaluator_counts_every_goal():
+    env = ChainEnv(CHAIN)
+    cfg = _cfg()
+    learner = dqn.make_learner(cfg.dqn, env.num_actions, 0)
+    params = learner.init(jax.random.PRNGKey(0), jnp.zeros((1, env.observation_size))).params
+    out = jax.jit(evaluate.make_evaluator(env, learner, 3))(params.online, jax.random.PRNGKey(0))
+    assert float(out["episodes"]) == 3
+    total = float(out["success_rate"] + out["fall_rate"] + out["timeout_rate"])
+    assert total == pytest.approx(1.0)
