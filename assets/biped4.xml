@@ -46,7 +46,11 @@
         <geom name="r_leg" type="capsule" fromto="0 0 -0.01 0 0 -0.2" size="0.014" mass="0.15" material="limb"/>
         <body name="r_foot" pos="0 0 -0.215">
           <joint name="r_ankle_roll" type="hinge" axis="1 0 0" range="-0.5 0.5"/>
-          <geom name="r_foot" class="collide" type="box" pos="0 0 -0.015" size="0.055 0.032 0.01" mass="0.1" material="rfoot"/>
+          <geom name="r_foot" type="box" pos="0 0 -0.015" size="0.055 0.032 0.01" mass="0.1" material="rfoot"/>
+          <geom name="r_sole0" class="collide" type="sphere" size="0.006" pos="0.049 0.026 -0.019" mass="0" material="rfoot"/>
+          <geom name="r_sole1" class="collide" type="sphere" size="0.006" pos="0.049 -0.026 -0.019" mass="0" material="rfoot"/>
+          <geom name="r_sole2" class="collide" type="sphere" size="0.006" pos="-0.049 0.026 -0.019" mass="0" material="rfoot"/>
+          <geom name="r_sole3" class="collide" type="sphere" size="0.006" pos="-0.049 -0.026 -0.019" mass="0" material="rfoot"/>
           <site name="right_foot" pos="0 0 -0.025" size="0.005"/>
         </body>
       </body>
@@ -56,7 +60,11 @@
         <geom name="l_leg" type="capsule" fromto="0 0 -0.01 0 0 -0.2" size="0.014" mass="0.15" material="limb"/>
         <body name="l_foot" pos="0 0 -0.215">
           <joint name="l_ankle_roll" type="hinge" axis="1 0 0" range="-0.5 0.5"/>
-          <geom name="l_foot" class="collide" type="box" pos="0 0 -0.015" size="0.055 0.032 0.01" mass="0.1" material="lfoot"/>
+          <geom name="l_foot" type="box" pos="0 0 -0.015" size="0.055 0.032 0.01" mass="0.1" material="lfoot"/>
+          <geom name="l_sole0" class="collide" type="sphere" size="0.006" pos="0.049 0.026 -0.019" mass="0" material="lfoot"/>
+          <geom name="l_sole1" class="collide" type="sphere" size="0.006" pos="0.049 -0.026 -0.019" mass="0" material="lfoot"/>
+          <geom name="l_sole2" class="collide" type="sphere" size="0.006" pos="-0.049 0.026 -0.019" mass="0" material="lfoot"/>
+          <geom name="l_sole3" class="collide" type="sphere" size="0.006" pos="-0.049 -0.026 -0.019" mass="0" material="lfoot"/>
           <site name="left_foot" pos="0 0 -0.025" size="0.005"/>
         </body>
       </body>

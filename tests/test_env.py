@@ -16,7 +16,7 @@ BATCH = 8
 
 
 def _keys(seed: int = 0) -> jax.Array:
-    return jax.random.split(jax.random.key(seed), BATCH)
+    return jax.random.split(jax.random.PRNGKey(seed), BATCH)
 
 
 @pytest.mark.parametrize("task", bipedrl.TASKS)
@@ -123,18 +123,25 @@ def test_composes_with_brax_training_wrap(compiled4):
 
 
 def test_mjx_matches_the_c_engine(compiled):
-    """Same controls, same trajectory: MJX against ``mujoco.mj_step`` over 2 s (20 actions)."""
+    """Same controls, same trajectory: MJX against ``mujoco.mj_step`` over 2 s (20 actions).
+
+    Stated tolerance: the torso within 1 mm while the robot is upright. Mild random actions
+    (each motor moves with probability 1/2); after a fall the torso's box meets the floor and
+    the two engines' box-plane contacts differ, so the comparison stops at a fall.
+    """
     env = bipedrl.make_env(compiled.robot, "front", reset_noise=0.0)
     state = jax.jit(jax.vmap(env.reset))(_keys())
-    rng = np.random.default_rng(0)
-    seq = rng.integers(0, env.num_actions, size=20)
-    mjx_pos = []
-    for a in seq:
-        state = compiled.step(state, jnp.full((BATCH,), a, jnp.int32))
-        mjx_pos.append(np.asarray(state.pipeline_state.xpos[0, env.spec.torso_id]))
+    dirs = np.random.default_rng(0).choice([-1, 0, 1], p=[0.25, 0.5, 0.25], size=(20, env.motors))
+    seq = np.array([actions.encode(d) for d in dirs])
     ref = reference.rollout(compiled.robot, seq)
-    err = np.abs(np.array(mjx_pos) - ref.torso_pos).max()
-    assert err < 5e-3, f"MJX and the C engine differ by {err * 1000:.2f} mm over 2 s"
+    upright = int(np.argmax(ref.fallen)) if ref.fallen.any() else len(seq)
+    assert upright >= 15, "the comparison must cover at least 1.5 s"
+    err = []
+    for t, a in enumerate(seq[:upright]):
+        state = compiled.step(state, jnp.full((BATCH,), a, jnp.int32))
+        mjx_pos = np.asarray(state.pipeline_state.xpos[0, env.spec.torso_id])
+        err.append(np.abs(mjx_pos - ref.torso_pos[t]).max())
+    assert max(err) < 1e-3, f"MJX and the C engine differ by {max(err) * 1000:.3f} mm"
 
 
 def test_bad_names_and_values_raise_clear_errors():
