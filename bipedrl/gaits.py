@@ -10,7 +10,9 @@ The periods were found by a cross-entropy search over 16-row direction tables on
 reset noise) and then checked with the tests; they are open loop and exploit stance-foot
 friction (the unloaded foot slides), see ``docs/robots.md``. The robots are mirror-symmetric
 about their sagittal plane, so ``right``/``turn_right`` (or ``left``) are the mirror images of
-the other side: swap the legs' motors and negate the yaw and roll directions.
+the other side: swap the legs' motors and negate the yaw and roll directions. They are also
+symmetric front to back, so ``forward`` is ``backward`` with the hip yaws negated; biped6's
+backward period is followed by its mirror image so that its heading drift cancels.
 """
 
 from __future__ import annotations
@@ -24,24 +26,6 @@ BEHAVIOURS: tuple[str, ...] = ("forward", "backward", "left", "right", "turn_lef
 
 # fmt: off
 # biped4 motors: r_hip_yaw, r_ankle_roll, l_hip_yaw, l_ankle_roll.
-_BIPED4_FORWARD = (
-        (-1, +1, -1, -1),
-        (+1,  0,  0,  0),
-        (-1, -1,  0, +1),
-        ( 0, +1, +1,  0),
-        ( 0, -1,  0, -1),
-        (+1,  0, +1,  0),
-        (-1,  0, +1, -1),
-        ( 0,  0, +1, -1),
-        ( 0,  0,  0, -1),
-        (-1, +1,  0,  0),
-        (-1, +1,  0, -1),
-        ( 0, -1,  0, +1),
-        (-1, +1,  0,  0),
-        (+1, +1, +1,  0),
-        (-1,  0, -1,  0),
-        (+1, +1, +1, +1),
-)
 _BIPED4_BACKWARD = (
         (+1,  0, -1, -1),
         ( 0,  0, +1, -1),
@@ -135,40 +119,22 @@ _BIPED6_LEFT = (
         (-1, +1, +1, -1, +1, +1),
 )
 _BIPED6_TURN_LEFT = (
-        (+1, -1, +1,  0,  0,  0),
-        ( 0,  0,  0,  0,  0, -1),
-        (+1,  0, +1,  0, +1,  0),
-        (+1, +1,  0, -1,  0, +1),
-        ( 0, -1, -1, +1, +1, +1),
-        (-1,  0,  0, +1, +1, -1),
-        ( 0,  0,  0, +1,  0, +1),
-        ( 0, +1, +1, +1,  0, -1),
-        (-1,  0, -1, +1, +1, -1),
-        (+1, -1,  0,  0, -1, +1),
-        (+1, -1, +1, +1, -1,  0),
-        ( 0, +1, +1, -1, +1,  0),
-        (+1,  0, -1, -1,  0, -1),
-        (+1,  0, -1,  0, +1, +1),
-        (+1,  0, -1,  0, -1, -1),
-        (-1, -1,  0, -1, -1, +1),
-)
-_BIPED6_FORWARD = (
-        (+1, -1, +1, -1, +1, -1),
-        ( 0,  0,  0, +1, +1, +1),
-        (+1, -1, -1,  0, +1,  0),
-        ( 0, +1, -1,  0,  0, -1),
-        (-1, -1, +1, +1, +1,  0),
-        ( 0, -1,  0,  0, -1,  0),
-        ( 0, -1, -1, -1, -1,  0),
-        (-1,  0, -1, +1, +1, +1),
-        (+1,  0,  0, +1, +1,  0),
-        (+1,  0, +1, -1, +1, -1),
-        (+1,  0, +1, +1,  0, -1),
         ( 0, -1, -1, +1, +1,  0),
-        ( 0,  0, +1, -1,  0,  0),
-        (+1,  0,  0,  0,  0,  0),
-        (+1, -1,  0, +1, -1, -1),
-        ( 0, -1, +1, +1,  0,  0),
+        (+1, +1, +1,  0, +1,  0),
+        ( 0, -1, +1, -1, +1, -1),
+        (+1, +1, +1,  0, -1, -1),
+        (+1, -1,  0,  0,  0,  0),
+        ( 0,  0,  0, -1, -1,  0),
+        ( 0,  0,  0, +1, +1,  0),
+        (+1, -1,  0,  0,  0, +1),
+        ( 0, -1,  0,  0,  0,  0),
+        (-1,  0, +1, +1, +1,  0),
+        ( 0, -1, +1,  0,  0, -1),
+        ( 0, -1, -1,  0, +1, +1),
+        (+1, -1,  0,  0, -1, +1),
+        ( 0, +1, -1, -1, +1, +1),
+        ( 0, +1, -1, +1,  0, +1),
+        (-1, -1,  0,  0, -1, -1),
 )
 # fmt: on
 
@@ -183,6 +149,22 @@ def _mirror(robot: str, rows: tuple[tuple[int, ...], ...]) -> tuple[tuple[int, .
     """Mirror direction rows about the sagittal plane (legs swapped, yaw and roll negated)."""
     perm, sign = _MIRROR[robot]
     return tuple(tuple(r[p] * s for p, s in zip(perm, sign, strict=True)) for r in rows)
+
+
+#: Robot -> motors whose direction flips under a fore-aft mirror (the hip yaws).
+_YAW: dict[str, tuple[int, ...]] = {"biped4": (0, 2), "biped6": (0, 3)}
+
+
+def _reverse(robot: str, rows: tuple[tuple[int, ...], ...]) -> tuple[tuple[int, ...], ...]:
+    """Mirror direction rows fore-aft: the robot is symmetric front/back, so negating the hip
+    yaws turns a backward gait into a forward one (ankle and hip rolls are unchanged)."""
+    yaw = _YAW[robot]
+    return tuple(tuple(-d if i in yaw else d for i, d in enumerate(r)) for r in rows)
+
+
+def _both_sides(robot: str, rows: tuple[tuple[int, ...], ...]) -> tuple[tuple[int, ...], ...]:
+    """A period followed by its sagittal mirror image, so heading drift cancels each cycle."""
+    return rows + _mirror(robot, rows)
 
 
 def _encode(rows: tuple[tuple[int, ...], ...]) -> np.ndarray:
@@ -205,7 +187,7 @@ GAITS: dict[str, dict[str, np.ndarray]] = {
     "biped4": _table(
         "biped4",
         {
-            "forward": _BIPED4_FORWARD,
+            "forward": _reverse("biped4", _BIPED4_BACKWARD),
             "backward": _BIPED4_BACKWARD,
             "right": _BIPED4_RIGHT,
             "turn_left": _BIPED4_TURN_LEFT,
@@ -214,8 +196,8 @@ GAITS: dict[str, dict[str, np.ndarray]] = {
     "biped6": _table(
         "biped6",
         {
-            "forward": _BIPED6_FORWARD,
-            "backward": _BIPED6_BACKWARD,
+            "forward": _reverse("biped6", _both_sides("biped6", _BIPED6_BACKWARD)),
+            "backward": _both_sides("biped6", _BIPED6_BACKWARD),
             "left": _BIPED6_LEFT,
             "turn_left": _BIPED6_TURN_LEFT,
         },

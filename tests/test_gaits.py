@@ -15,8 +15,10 @@ MAX_TURN_DRIFT = 0.15  # metres
 DIRECTION = {"forward": (0, 1), "backward": (0, -1), "left": (1, 1), "right": (1, -1)}
 
 
-@pytest.mark.parametrize("robot", robots.ROBOTS)
-@pytest.mark.parametrize("behaviour", gaits.BEHAVIOURS)
+CASES = [(r, b) for r in robots.ROBOTS for b in gaits.BEHAVIOURS]
+
+
+@pytest.mark.parametrize(("robot", "behaviour"), CASES)
 def test_gait(robot: str, behaviour: str) -> None:
     traj = reference.rollout(robot, gaits.gait_actions(robot, behaviour, STEPS))
     assert not traj.fallen.any()

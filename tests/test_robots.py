@@ -42,9 +42,13 @@ def test_naming_contract(robot: str) -> None:
 
 @pytest.mark.parametrize("robot", robots.ROBOTS)
 def test_only_feet_and_torso_touch_the_floor(robot: str) -> None:
-    model = robots.load(robot).model
+    spec = robots.load(robot)
+    model = spec.model
     floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
-    torso = robots.load(robot).torso_id
+    # The feet are the bodies carrying the sole sites; their contact geoms are the four sole
+    # spheres (the foot box is visual only, see docs/robots.md).
+    feet = {int(model.site_bodyid[s]) for s in spec.foot_site_ids}
+    colliding = []
     for g in range(model.ngeom):
         if g == floor:
             continue
@@ -53,13 +57,19 @@ def test_only_feet_and_torso_touch_the_floor(robot: str) -> None:
         )
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
         if hits:
-            assert model.geom_bodyid[g] == torso or name.endswith("_foot"), name
+            colliding.append(name)
+            body = int(model.geom_bodyid[g])
+            assert body == spec.torso_id or body in feet, name
+            if body in feet:
+                assert int(model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_SPHERE), name
         allowed = (
             mujoco.mjtGeom.mjGEOM_BOX,
             mujoco.mjtGeom.mjGEOM_CAPSULE,
             mujoco.mjtGeom.mjGEOM_SPHERE,
         )
         assert int(model.geom_type[g]) in {int(t) for t in allowed}, name
+    soles = {f"{side}_sole{k}" for side in "rl" for k in range(4)}
+    assert soles <= set(colliding), sorted(soles - set(colliding))
 
 
 @pytest.mark.parametrize("robot", robots.ROBOTS)
