@@ -65,11 +65,16 @@ def bench_mjx(robot: str, n: int, actions: int, repeats: int) -> dict:
     @jax.jit
     def physics(data, key):
         def one_action(d, k):
-            ctrl = jax.random.uniform(k, (n, spec.motors), minval=spec.ctrl_low,
-                                      maxval=spec.ctrl_high)
+            ctrl = jax.random.uniform(
+                k, (n, spec.motors), minval=spec.ctrl_low, maxval=spec.ctrl_high
+            )
             d = d.replace(ctrl=ctrl)
-            d = jax.lax.scan(lambda x, _: (jax.vmap(mjx.step, (None, 0))(mx, x), None), d, None,
-                             length=spec.substeps)[0]
+            d = jax.lax.scan(
+                lambda x, _: (jax.vmap(mjx.step, (None, 0))(mx, x), None),
+                d,
+                None,
+                length=spec.substeps,
+            )[0]
             return d, None
 
         return jax.lax.scan(one_action, data, jax.random.split(key, actions))[0]
@@ -125,7 +130,8 @@ def bench_c(robot: str, actions: int, rollouts: int) -> dict:
     init = np.tile(state0, (rollouts, 1))
     ctrl = np.repeat(
         rng.uniform(spec.ctrl_low, spec.ctrl_high, size=(rollouts, actions, spec.motors)),
-        spec.substeps, axis=1,
+        spec.substeps,
+        axis=1,
     )
     datas = [mujoco.MjData(m) for _ in range(threads)]
     rollout.rollout(m, datas, init, ctrl[:, :10])  # warm the thread pool
@@ -144,8 +150,7 @@ def bench_c(robot: str, actions: int, rollouts: int) -> dict:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--robots", nargs="+", default=list(bipedrl.ROBOTS), choices=bipedrl.ROBOTS)
-    p.add_argument("--envs", nargs="+", type=int,
-                   default=[256, 1024, 4096, 8192, 16384, 32768])
+    p.add_argument("--envs", nargs="+", type=int, default=[256, 1024, 4096, 8192, 16384, 32768])
     p.add_argument("--actions", type=int, default=50, help="actions per timed run")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--quick", action="store_true", help="tiny CPU smoke test (not a measurement)")
@@ -155,8 +160,13 @@ def main() -> None:
         args.envs, args.actions, args.repeats = [4], 2, 1
     rows, base = [], []
     for robot in args.robots:
-        base.append(bench_c(robot, actions=20 if args.quick else 500,
-                            rollouts=4 if args.quick else 4 * (os.cpu_count() or 1)))
+        base.append(
+            bench_c(
+                robot,
+                actions=20 if args.quick else 500,
+                rollouts=4 if args.quick else 4 * (os.cpu_count() or 1),
+            )
+        )
         for n in args.envs:
             try:
                 rows.append(bench_mjx(robot, n, args.actions, args.repeats))
@@ -174,17 +184,23 @@ def main() -> None:
         "mjx": rows,
         "c": base,
     }
-    print(f"\n{'robot':8} {'envs':>7} {'env ctrl/s':>12} {'phys ctrl/s':>12} {'x rollout':>10} "
-          f"{'env jit s':>9}")
+    print(
+        f"\n{'robot':8} {'envs':>7} {'env ctrl/s':>12} {'phys ctrl/s':>12} {'x rollout':>10} "
+        f"{'env jit s':>9}"
+    )
     for r in rows:
         c = next(b for b in base if b["robot"] == r["robot"])
         ratio = r["env_control_steps_per_s"] / c["c_rollout_control_steps_per_s"]
-        print(f"{r['robot']:8} {r['num_envs']:>7} {r['env_control_steps_per_s']:>12,.0f} "
-              f"{r['physics_control_steps_per_s']:>12,.0f} {ratio:>10.2f} "
-              f"{r['env_compile_s']:>9.1f}")
+        print(
+            f"{r['robot']:8} {r['num_envs']:>7} {r['env_control_steps_per_s']:>12,.0f} "
+            f"{r['physics_control_steps_per_s']:>12,.0f} {ratio:>10.2f} "
+            f"{r['env_compile_s']:>9.1f}"
+        )
     for c in base:
-        print(f"{c['robot']:8} C single thread {c['c_single_control_steps_per_s']:,.0f} ctrl/s; "
-              f"rollout x{c['c_rollout_threads']} {c['c_rollout_control_steps_per_s']:,.0f} ctrl/s")
+        print(
+            f"{c['robot']:8} C single thread {c['c_single_control_steps_per_s']:,.0f} ctrl/s; "
+            f"rollout x{c['c_rollout_threads']} {c['c_rollout_control_steps_per_s']:,.0f} ctrl/s"
+        )
     if args.out:
         with open(args.out, "w") as f:
             json.dump(result, f, indent=1)

@@ -32,20 +32,39 @@ def _parser() -> argparse.ArgumentParser:
         "tb/ (TensorBoard), per-stage best/ and latest/ Orbax checkpoints, curves.png.",
         epilog=EPILOG,
     )
-    t.add_argument("--preset", default="quick", choices=sorted(config_lib.PRESETS),
-                   help="starting configuration (default: %(default)s)")
+    t.add_argument(
+        "--preset",
+        default="quick",
+        choices=sorted(config_lib.PRESETS),
+        help="starting configuration (default: %(default)s)",
+    )
     t.add_argument("--robot", choices=ROBOTS, help="robot (default: the preset's, biped4)")
-    t.add_argument("--task", choices=TASK_NAMES,
-                   help="train this one task from scratch instead of the preset's curriculum")
-    t.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config field by its dotted name, e.g. dqn.learning_rate=3e-4 "
-                   "(repeatable; see docs/config.md)")
-    t.add_argument("-o", "--run-dir", type=pathlib.Path,
-                   help="run directory (default: runs/<preset>-<robot>-<task or curriculum>)")
-    t.add_argument("--resume", action="store_true",
-                   help="continue the run in --run-dir from its latest checkpoint")
-    t.add_argument("--overwrite", action="store_true",
-                   help="replace a run already in --run-dir")
+    t.add_argument(
+        "--task",
+        choices=TASK_NAMES,
+        help="train this one task from scratch instead of the preset's curriculum",
+    )
+    t.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config field by its dotted name, e.g. dqn.learning_rate=3e-4 "
+        "(repeatable; see docs/config.md)",
+    )
+    t.add_argument(
+        "-o",
+        "--run-dir",
+        type=pathlib.Path,
+        help="run directory (default: runs/<preset>-<robot>-<task or curriculum>)",
+    )
+    t.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --run-dir from its latest checkpoint",
+    )
+    t.add_argument("--overwrite", action="store_true", help="replace a run already in --run-dir")
     t.add_argument("--quiet", action="store_true", help="no progress line")
     t.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
 
@@ -58,17 +77,22 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("policy", help="run directory, or a shipped policy such as biped4/front")
     e.add_argument("--task", choices=TASK_NAMES, help="task (default: the policy's own)")
     e.add_argument("--goals", help='custom goals "x,y,heading_deg;..." (metres, degrees)')
-    e.add_argument("--episodes", type=int, default=10,
-                   help="episodes per goal (default: %(default)s)")
+    e.add_argument(
+        "--episodes", type=int, default=10, help="episodes per goal (default: %(default)s)"
+    )
     e.add_argument("--stage", type=int, help="which stage's best (default: the last)")
     e.add_argument("--seed", type=int, default=0, help="evaluation seed (default: %(default)s)")
     e.add_argument("--json", action="store_true", help="print the figures as JSON on stdout")
 
-    pl = sub.add_parser("plot", help="draw learning curves of one or more runs",
-                        description="Score, mean Q, success, falls, TD loss and steps/s.")
+    pl = sub.add_parser(
+        "plot",
+        help="draw learning curves of one or more runs",
+        description="Score, mean Q, success, falls, TD loss and steps/s.",
+    )
     pl.add_argument("runs", nargs="+", type=pathlib.Path, help="run directories")
-    pl.add_argument("-o", "--out", type=pathlib.Path,
-                    help="PNG to write (default: <first run>/curves.png)")
+    pl.add_argument(
+        "-o", "--out", type=pathlib.Path, help="PNG to write (default: <first run>/curves.png)"
+    )
     return p
 
 
@@ -86,7 +110,7 @@ def parse_goals(text: str) -> tuple[tuple[float, float, float], ...]:
                 f"--goals entry {i} {part.strip()!r} must be x,y,heading_deg (three numbers)"
             ) from None
     if not goals:
-        raise ValueError(f"--goals {text!r} holds no goal; expected \"x,y,heading_deg;...\"")
+        raise ValueError(f'--goals {text!r} holds no goal; expected "x,y,heading_deg;..."')
     return tuple(goals)
 
 

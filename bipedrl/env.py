@@ -152,7 +152,9 @@ class BipedEnv(Env):
             survive=jnp.asarray(self.task.survive),
         )
         q = self._quantities(m, task)
-        terms = rewards.terms(self._reward_inputs(m, q, task), self.cfg.weights, self.episode_length)
+        terms = rewards.terms(
+            self._reward_inputs(m, q, task), self.cfg.weights, self.episode_length
+        )
         task = task.replace(prev_score=rewards.score(terms))
         flags = self._flags(m, q, task, jnp.zeros((), bool))
         zero = jnp.zeros((), jnp.float32)

@@ -25,10 +25,10 @@ from brax.envs.base import Env, State
 from flax import struct
 
 from bipedrl import checkpoint, dqn, evaluate, replay
-from bipedrl.policy import write_env_spec
 from bipedrl import config as config_lib
 from bipedrl.config import StageConfig, TrainConfig
 from bipedrl.env import make_env
+from bipedrl.policy import write_env_spec
 from bipedrl.runlog import RunLogger
 
 
@@ -309,7 +309,14 @@ def train(
     with RunLogger(run_dir, progress=progress) as log:
         for index, stage in enumerate(cfg.stage_plan()):
             result, teacher_params = _train_stage(
-                cfg, run_dir, index, stage, env, teacher_params, jax.random.fold_in(root, index), log
+                cfg,
+                run_dir,
+                index,
+                stage,
+                env,
+                teacher_params,
+                jax.random.fold_in(root, index),
+                log,
             )
             results.append(result)
         log.plot()

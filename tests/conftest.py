@@ -24,14 +24,18 @@ class Compiled:
         self.robot = robot
         self.env = bipedrl.make_env(robot, "front")
         self.step = jax.jit(jax.vmap(self.env.step))
+        self._envs: dict[str, BipedEnv] = {}
+        self._resets: dict[str, Callable] = {}
 
-    @functools.cache
     def env_for(self, task: str) -> BipedEnv:
-        return bipedrl.make_env(self.robot, task)
+        if task not in self._envs:
+            self._envs[task] = bipedrl.make_env(self.robot, task)
+        return self._envs[task]
 
-    @functools.cache
     def reset(self, task: str) -> Callable:
-        return jax.jit(jax.vmap(self.env_for(task).reset))
+        if task not in self._resets:
+            self._resets[task] = jax.jit(jax.vmap(self.env_for(task).reset))
+        return self._resets[task]
 
 
 @functools.cache

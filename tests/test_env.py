@@ -11,6 +11,7 @@ from brax.envs import training
 import bipedrl
 from bipedrl import actions, encoding, reference
 from bipedrl.env import TaskState
+from bipedrl.training import _where_done
 
 BATCH = 8
 
@@ -67,10 +68,7 @@ def test_no_nan_over_500_random_actions(compiled):
         assert np.isfinite(np.asarray(state.pipeline_state.qpos)).all(), f"NaN at action {t}"
         assert np.isfinite(np.asarray(state.reward)).all()
         fresh = reset(jax.random.split(k_r, BATCH))
-        done = state.done.astype(bool)
-        state = jax.tree.map(
-            lambda x, y: jnp.where(done.reshape((-1,) + (1,) * (x.ndim - 1)), x, y), fresh, state
-        )
+        state = _where_done(state.done > 0, fresh, state)
     assert np.all(np.abs(np.asarray(state.reward)) <= 1.0)
 
 

@@ -21,13 +21,22 @@ CHAIN = 8
 def _cfg(seed: int = 0, total: int = 8000, **loop) -> config.TrainConfig:
     return config.TrainConfig(
         dqn=config.DQNConfig(
-            hidden=(32, 32), learning_rate=3e-3, batch_size=64, target_period=50,
-            epsilon_decay_steps=3000, random_steps=500,
+            hidden=(32, 32),
+            learning_rate=3e-3,
+            batch_size=64,
+            target_period=50,
+            epsilon_decay_steps=3000,
+            random_steps=500,
         ),
         replay=config.ReplayConfig(capacity=4000),
         loop=config.LoopConfig(
-            num_envs=8, total_steps=total, chunk_steps=50, eval_every=2000, eval_episodes=4,
-            seed=seed, **loop,
+            num_envs=8,
+            total_steps=total,
+            chunk_steps=50,
+            eval_every=2000,
+            eval_episodes=4,
+            seed=seed,
+            **loop,
         ),
     )
 
@@ -121,7 +130,9 @@ def test_generation_learns_from_its_teacher(chain_run, tmp_path):
     """Stage 1 acts with stage 0's greedy policy (+1 % noise) and learns a new network."""
     cfg = _cfg()
     cfg = config.TrainConfig(
-        dqn=cfg.dqn, replay=cfg.replay, loop=cfg.loop,
+        dqn=cfg.dqn,
+        replay=cfg.replay,
+        loop=cfg.loop,
         stages=(config.StageConfig("front", 8000), config.StageConfig("three", 4000)),
     )
     results = training.train(cfg, tmp_path / "gen", env=ChainEnv(CHAIN), progress=False)

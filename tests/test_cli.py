@@ -1,0 +1,90 @@
+"""The ``bipedrl`` command line on a tiny biped run: train, eval, plot, and bad input."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from bipedrl import cli
+
+TINY = [
+    "--set",
+    "loop.total_steps=2000",
+    "--set",
+    "loop.eval_every=2000",
+    "--set",
+    "dqn.random_steps=500",
+    "--set",
+    "loop.eval_episodes=1",
+    "--quiet",
+]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("cli") / "run"
+    code = cli.main(["train", "--preset", "quick", "--task", "front", "-o", str(run_dir), *TINY])
+    assert code == 0
+    return run_dir
+
+
+def test_train_leaves_a_complete_run(tiny_run):
+    for name in ("config.json", "env.json", "metrics.jsonl", "curves.png"):
+        assert (tiny_run / name).is_file(), name
+    assert (tiny_run / "stage0-front" / "best").is_dir()
+
+
+def test_eval_prints_the_figures_as_json(tiny_run, capsys):
+    capsys.readouterr()
+    assert cli.main(["eval", str(tiny_run), "--episodes", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in (
+        "success_rate",
+        "score",
+        "fall_rate",
+        "timeout_rate",
+        "mean_steps_to_goal",
+        "energy_per_episode_j",
+        "episodes",
+    ):
+        assert key in out, key
+    assert out["episodes"] == 1
+    assert -1.0 <= out["score"] <= 1.0
+
+
+def test_plot_writes_a_png(tiny_run, tmp_path):
+    out = tmp_path / "c.png"
+    assert cli.main(["plot", str(tiny_run), str(tiny_run), "-o", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["train", "--set", "dqn.gamma=2"], "dqn.gamma"),
+        (["train", "--set", "dqn.nonsense=1"], "dqn.nonsense"),
+        (["train", "--set", "novalue"], "novalue"),
+        (["eval", "/nonexistent/run"], "no config.json"),
+    ],
+)
+def test_bad_input_exits_non_zero_with_a_clear_message(argv, message, capsys, tmp_path):
+    assert cli.main([*argv, *(["-o", str(tmp_path / "r")] if argv[0] == "train" else [])]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_existing_run_is_refused_and_untouched(tiny_run, capsys):
+    before = (tiny_run / "metrics.jsonl").read_bytes()
+    assert cli.main(["train", "--preset", "quick", "-o", str(tiny_run), *TINY]) == 2
+    assert "already holds a run" in capsys.readouterr().err
+    assert (tiny_run / "metrics.jsonl").read_bytes() == before
+
+
+def test_malformed_goals(tiny_run, capsys):
+    assert cli.main(["eval", str(tiny_run), "--goals", "1,2;3"]) == 2
+    assert "x,y,heading_deg" in capsys.readouterr().err
+
+
+def test_parse_goals():
+    assert cli.parse_goals("0.3,0.1,20; -1,0,0") == ((0.3, 0.1, 20.0), (-1.0, 0.0, 0.0))
