@@ -45,8 +45,11 @@ class StageCheckpoints:
 
     def __init__(self, path: pathlib.Path):
         self.path = pathlib.Path(path)
-        self._best = _manager(self.path / "best", keep=1)
-        self._latest = _manager(self.path / "latest", keep=2)
+        try:
+            self._best = _manager(self.path / "best", keep=1)
+            self._latest = _manager(self.path / "latest", keep=2)
+        except Exception as e:  # Orbax reads the folders' metadata on opening.
+            raise CheckpointError(f"{self.path}: cannot open the checkpoints ({e!r})") from e
 
     def save_best(self, step: int, params: Any, meta: dict[str, Any]) -> None:
         """Replace the best parameters (the caller decides that the score is higher)."""

@@ -28,6 +28,9 @@ from bipedrl.tasks import make_task
 #: Torso tilt below which the robot counts as stable on the goal, degrees.
 STABLE_TILT_DEG = 25.0
 
+#: Any generalised velocity above this (rad/s or m/s) means the simulation exploded.
+MAX_QVEL = 1e3
+
 
 @struct.dataclass
 class TaskState:
@@ -179,7 +182,14 @@ class BipedEnv(Env):
             task.target + dirs * spec.params.action_step, spec.ctrl_low, spec.ctrl_high
         ).astype(jnp.float32)
         data, energy = self._simulate(state.pipeline_state.replace(ctrl=target))
+        # A step that blew up ends the episode as a fall; its physics is replaced by the
+        # standing keyframe so that nothing computed from it (obs, reward, metrics) is NaN.
+        fault = physics_fault(data)
+        stand = self._stand.replace(ctrl=target.astype(self._stand.ctrl.dtype))
+        data = jax.tree.map(lambda s, d: jnp.where(fault, s, d), stand, data)
+        energy = jnp.where(fault, 0.0, energy)
         m = self._measure(data)
+        m = {**m, "fallen": m["fallen"] | fault, "nonfinite": fault}
         steps = task.steps + 1
         prev_dirs = jnp.concatenate([dirs[None], task.prev_dirs[:-1]], axis=0)
         task = task.replace(steps=steps, prev_dirs=prev_dirs, target=target)
@@ -251,7 +261,7 @@ class BipedEnv(Env):
     def _measure(self, data: mjx.Data) -> dict[str, jax.Array]:
         """Torso pose and feet from the physics, with non-finite values made safe."""
         spec = self.spec
-        nonfinite = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
+        nonfinite = physics_fault(data)
         rot = jnp.nan_to_num(data.xmat[spec.torso_id])
         pos = jnp.nan_to_num(data.xpos[spec.torso_id])
         feet = jnp.nan_to_num(data.site_xpos[spec.foot_site_ids])
@@ -346,6 +356,13 @@ class BipedEnv(Env):
             ]
         )
         return jnp.concatenate([flags.astype(jnp.float32), jnp.nan_to_num(extra)])
+
+
+def physics_fault(data: mjx.Data) -> jax.Array:
+    """Whether the physics state is broken: a non-finite ``qpos``/``qvel`` or ``|qvel|`` above
+    :data:`MAX_QVEL`; a bool scalar (one robot)."""
+    finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+    return ~finite | jnp.any(jnp.abs(data.qvel) > MAX_QVEL)
 
 
 def _standing_data(spec: robots.RobotSpec) -> mjx.Data:

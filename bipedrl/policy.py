@@ -42,6 +42,31 @@ class Policy:
     observation_size: int
     meta: dict[str, Any]
 
+    @property
+    def robot(self) -> str:
+        """The robot of the run's environment config."""
+        return self.config.env.robot
+
+    def check_env(self, env: Any) -> None:
+        """Refuse an environment this policy was not trained for.
+
+        Args:
+            env: a Brax-style environment (a :class:`~bipedrl.env.BipedEnv` names its robot).
+
+        Raises:
+            ValueError: different actions, motors or observation size, naming both sides.
+        """
+        cfg = getattr(env, "cfg", None)
+        robot = getattr(cfg, "robot", type(env).__name__)
+        mine = (self.num_actions, self.motors, self.observation_size)
+        theirs = (int(env.num_actions), int(getattr(env, "motors", 0)), int(env.observation_size))
+        if mine != theirs:
+            raise ValueError(
+                f"the policy was trained on {self.robot} ({mine[0]} actions, {mine[1]} motors, "
+                f"{mine[2]} inputs); the environment is {robot} ({theirs[0]} actions, "
+                f"{theirs[1]} motors, {theirs[2]} inputs)"
+            )
+
     def __call__(self, obs: jax.Array) -> jax.Array:
         learner = dqn.make_learner(self.config.dqn, self.num_actions, self.motors)
         obs = jnp.asarray(obs)
@@ -77,22 +102,30 @@ def write_env_spec(run_dir: pathlib.Path, env: Any) -> None:
     (pathlib.Path(run_dir) / "env.json").write_text(json.dumps(spec))
 
 
-def load_policy(name_or_dir: str | pathlib.Path, stage: int | None = None) -> Policy:
+def load_policy(
+    name_or_dir: str | pathlib.Path, stage: int | None = None, env: Any = None
+) -> Policy:
     """The best evaluated parameters of a run as a stand-alone :class:`Policy`.
 
     Args:
         name_or_dir: a run directory, or a shipped policy's name such as ``"biped4/front"``.
         stage: which stage's best (default: the last stage that has one).
+        env: if given, the environment the policy will act in (see :meth:`Policy.check_env`).
 
     Raises:
         CheckpointError: missing, damaged or foreign run or checkpoint.
+        ValueError: ``env`` does not match the policy.
     """
     run_dir = resolve(name_or_dir)
     cfg = checkpoint.read_config(run_dir)
     spec_path = run_dir / "env.json"
     if not spec_path.is_file():
         raise checkpoint.CheckpointError(f"{run_dir}: no env.json (training never started?)")
-    spec = json.loads(spec_path.read_text())
+    try:
+        spec = json.loads(spec_path.read_text())
+        spec = {k: int(spec[k]) for k in ("num_actions", "motors", "observation_size")}
+    except (ValueError, KeyError, TypeError) as e:
+        raise checkpoint.CheckpointError(f"{spec_path}: not a valid env spec ({e!r})") from e
     plan = cfg.stage_plan()
     indices = [stage] if stage is not None else list(range(len(plan)))[::-1]
     learner = dqn.make_learner(cfg.dqn, spec["num_actions"], spec["motors"])
@@ -112,7 +145,7 @@ def load_policy(name_or_dir: str | pathlib.Path, stage: int | None = None) -> Po
             params, meta = ckpt.restore_best(like)
         finally:
             ckpt.close()
-        return Policy(
+        policy = Policy(
             params=params,
             config=cfg,
             stage=i,
@@ -122,4 +155,7 @@ def load_policy(name_or_dir: str | pathlib.Path, stage: int | None = None) -> Po
             observation_size=spec["observation_size"],
             meta=meta,
         )
+        if env is not None:
+            policy.check_env(env)
+        return policy
     raise checkpoint.CheckpointError(f"{run_dir}: no best checkpoint in any stage yet")

@@ -10,12 +10,15 @@ evaluates, logs and checkpoints; nothing large leaves the device.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import pathlib
 import shutil
+import signal
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any, NamedTuple
 
 import jax
@@ -74,6 +77,24 @@ def _where_done(done: jax.Array, fresh: Any, old: Any) -> Any:
     return jax.tree.map(pick, fresh, old)
 
 
+def _finite_rows(tree: Any, n: int) -> jax.Array:
+    """``(n,)`` bool: every float value of row ``i`` of every leaf is finite."""
+    ok = jnp.ones((n,), bool)
+    for x in jax.tree.leaves(tree):
+        if jnp.issubdtype(x.dtype, jnp.inexact):
+            ok &= jnp.all(jnp.isfinite(x.reshape(n, -1)), axis=1)
+    return ok
+
+
+def _zero_nonfinite(tree: Any) -> Any:
+    def fix(x: jax.Array) -> jax.Array:
+        if not jnp.issubdtype(x.dtype, jnp.inexact):
+            return x
+        return jnp.where(jnp.isfinite(x), x, jnp.zeros((), x.dtype))
+
+    return jax.tree.map(fix, tree)
+
+
 def make_chunk(
     env: Env, learner: dqn.Learner, cfg: TrainConfig, stage: StageConfig, teacher: bool
 ) -> Chunk:
@@ -115,16 +136,20 @@ def make_chunk(
             late = learner.act(s.learner.params.online, obs, k_act, d.epsilon_end)
             act = jnp.where(handed, late, taught)
         nxt = step(s.env_state, act)
-        done = nxt.done > 0
-        trunc = nxt.info.get("truncation", jnp.zeros_like(nxt.done)) > 0
+        # A non-finite observation or reward ends that episode like a physics fault: it is
+        # stored zeroed as a terminal transition and never reaches the buffer as NaN.
+        fault = ~(_finite_rows(nxt.obs, n) & jnp.isfinite(nxt.reward))
+        reward = jnp.where(fault, 0.0, nxt.reward).astype(jnp.float32)
+        done = (nxt.done > 0) | fault
+        trunc = (nxt.info.get("truncation", jnp.zeros_like(nxt.done)) > 0) & ~fault
         terminal = done & ~trunc if cfg.loop.bootstrap_on_timeout else done
         buffer = replay.add(
             s.buffer,
             replay.Transition(
-                obs=obs,
+                obs=_zero_nonfinite(obs),
                 action=act,
-                reward=nxt.reward.astype(jnp.float32),
-                next_obs=nxt.obs,
+                reward=reward,
+                next_obs=_zero_nonfinite(nxt.obs),
                 terminal=terminal,
                 done=done,
             ),
@@ -145,12 +170,14 @@ def make_chunk(
             **m,
             "updated": ready.astype(jnp.float32),
             "epsilon": eps,
-            "reward": jnp.mean(nxt.reward),
+            "reward": jnp.mean(reward),
             "ended": jnp.sum(done.astype(jnp.float32)),
             "ended_success": metric("success"),
             "ended_fall": metric("fall"),
-            "ended_reward": jnp.sum(nxt.reward * done),
-            "nonfinite": jnp.sum(nxt.metrics.get("nonfinite", jnp.zeros_like(nxt.reward))),
+            "ended_reward": jnp.sum(reward * done),
+            "nonfinite": jnp.sum(
+                jnp.maximum(nxt.metrics.get("nonfinite", jnp.zeros_like(reward)), fault)
+            ),
         }
         new = TrainState(
             env_state=env_state,
@@ -301,12 +328,19 @@ def train(
 
     Returns:
         One :class:`StageResult` per stage.
+
+    Raises:
+        RunError: an unusable run directory (see :func:`prepare_run_dir`).
+        NonFiniteError: a non-finite loss or parameters; the checkpoints are left as they were.
+        KeyboardInterrupt: Ctrl-C or SIGTERM (in the main thread); ``latest`` then holds the
+            last completed chunk, and ``resume`` continues from it.
     """
     cfg, run_dir = prepare_run_dir(cfg, workdir, resume, overwrite)
     root = jax.random.PRNGKey(cfg.loop.seed)
     results: list[StageResult] = []
     teacher_params = None
-    with RunLogger(run_dir, progress=progress) as log:
+    interrupts = Interrupts()
+    with interrupts, RunLogger(run_dir, progress=progress) as log:
         for index, stage in enumerate(cfg.stage_plan()):
             result, teacher_params = _train_stage(
                 cfg,
@@ -317,6 +351,7 @@ def train(
                 teacher_params,
                 jax.random.fold_in(root, index),
                 log,
+                interrupts,
             )
             results.append(result)
         log.plot()
@@ -332,6 +367,7 @@ def _train_stage(
     teacher_params: Any,
     key: jax.Array,
     log: RunLogger,
+    interrupts: Interrupts,
 ) -> tuple[StageResult, Any]:
     env = env if env is not None else stage_env(cfg, stage)
     write_env_spec(run_dir, env)
@@ -358,45 +394,56 @@ def _train_stage(
         log.start_stage(index, stage.task, stage.total_steps, int(state.transitions))
         t0 = time.perf_counter()
         next_eval = (int(state.transitions) // cfg.loop.eval_every + 1) * cfg.loop.eval_every
-        while int(state.transitions) < stage.total_steps:
-            t_chunk = time.perf_counter()
-            state, m = chunk.run(state, teacher_arg)
-            m = jax.device_get(m)
-            transitions = int(state.transitions)
-            now = time.perf_counter()
-            _check_finite(m, state, ckpt)
-            row = {"train/" + k: float(v) for k, v in m.items()}
-            # The first chunk of a process includes compilation.
-            row["train/chunk_s"] = now - t_chunk
-            row["train/steps_per_s"] = cfg.loop.chunk_transitions() / (now - t_chunk)
-            final = transitions >= stage.total_steps
-            if transitions >= next_eval or final:
-                next_eval = (transitions // cfg.loop.eval_every + 1) * cfg.loop.eval_every
-                t_eval = time.perf_counter()
-                ev_key = jax.random.fold_in(k_eval, evals)
-                ev = jax.device_get(evaluator(state.learner.params.online, ev_key))
-                row["eval/seconds"] = time.perf_counter() - t_eval
-                evals += 1
-                ev_row = {"eval/" + k: _scalar(v) for k, v in ev.items()}
-                row.update(ev_row)
-                meta = {"transitions": transitions, "episodes": int(state.episodes), **ev_row}
-                if best_score is None or float(ev["score"]) > best_score:
-                    best_score = float(ev["score"])
-                    ckpt.save_best(transitions, state.learner.params.online, meta)
-                    row["eval/new_best"] = 1.0
-                ckpt.save_latest(
-                    transitions,
-                    _resumable(state),
-                    {"evals": evals, "best_score": best_score, **meta},
+        saved = int(state.transitions)
+        try:
+            while int(state.transitions) < stage.total_steps:
+                t_chunk = time.perf_counter()
+                state, m = chunk.run(state, teacher_arg)
+                m = jax.device_get(m)
+                transitions = int(state.transitions)
+                now = time.perf_counter()
+                _check_finite(m, state, ckpt)
+                row = {"train/" + k: float(v) for k, v in m.items()}
+                # The first chunk of a process includes compilation.
+                row["train/chunk_s"] = now - t_chunk
+                row["train/steps_per_s"] = cfg.loop.chunk_transitions() / (now - t_chunk)
+                meta = {"transitions": transitions, "episodes": int(state.episodes)}
+                final = transitions >= stage.total_steps
+                if transitions >= next_eval or final:
+                    next_eval = (transitions // cfg.loop.eval_every + 1) * cfg.loop.eval_every
+                    t_eval = time.perf_counter()
+                    ev_key = jax.random.fold_in(k_eval, evals)
+                    ev = jax.device_get(evaluator(state.learner.params.online, ev_key))
+                    row["eval/seconds"] = time.perf_counter() - t_eval
+                    ev_row = {"eval/" + k: _scalar(v) for k, v in ev.items()}
+                    row.update(ev_row)
+                    meta.update(ev_row)
+                    if best_score is None or float(ev["score"]) > best_score:
+                        with interrupts.deferred():
+                            ckpt.save_best(transitions, state.learner.params.online, meta)
+                        best_score = float(ev["score"])
+                        row["eval/new_best"] = 1.0
+                    evals += 1
+                # Every chunk, so that a crash loses at most the chunk in flight.
+                with interrupts.deferred():
+                    ckpt.save_latest(
+                        transitions,
+                        _resumable(state),
+                        {"evals": evals, "best_score": best_score, **meta},
+                    )
+                saved = transitions
+                log.record(
+                    stage=index,
+                    task=stage.task,
+                    transitions=transitions,
+                    episodes=int(state.episodes),
+                    wall_s=now - t0,
+                    values=row,
                 )
-            log.record(
-                stage=index,
-                task=stage.task,
-                transitions=transitions,
-                episodes=int(state.episodes),
-                wall_s=now - t0,
-                values=row,
-            )
+        except KeyboardInterrupt:
+            with interrupts.deferred():
+                _save_interrupted(ckpt, state, saved, evals, best_score)
+            raise
         done_marker.write_text(json.dumps({"best_score": best_score}))
         params, best = ckpt.restore_best(state.learner.params.online)
         log.end_stage()
@@ -417,6 +464,72 @@ def _resumable(state: TrainState) -> dict[str, Any]:
         "transitions": state.transitions,
         "episodes": state.episodes,
     }
+
+
+def _save_interrupted(
+    ckpt: checkpoint.StageCheckpoints,
+    state: TrainState,
+    saved: int,
+    evals: int,
+    best_score: float | None,
+) -> None:
+    """Save ``latest`` from the last completed chunk if it is newer than the one on disk.
+
+    A chunk interrupted while being dispatched has donated (deleted) its input state, which
+    is then the chunk already saved; non-finite parameters are never saved.
+    """
+    leaves = jax.tree.leaves(_resumable(state))
+    if any(x.is_deleted() for x in leaves if isinstance(x, jax.Array)):
+        return
+    transitions = int(state.transitions)
+    finite = all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree.leaves(state.learner.params))
+    if transitions > saved and finite:
+        meta = {"transitions": transitions, "episodes": int(state.episodes)}
+        ckpt.save_latest(
+            transitions, _resumable(state), {"evals": evals, "best_score": best_score, **meta}
+        )
+
+
+class Interrupts:
+    """Within ``with``: SIGINT and SIGTERM raise ``KeyboardInterrupt`` in the main thread, but
+    not while a checkpoint is written (:meth:`deferred`); the previous handlers come back on
+    exit. A second signal during a save interrupts at once. Outside the main thread, or for
+    a signal the process ignores, nothing is installed."""
+
+    def __init__(self) -> None:
+        self._depth = 0
+        self._pending = False
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> Interrupts:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                if signal.getsignal(sig) is not signal.SIG_IGN:
+                    self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
+
+    def _handle(self, signum: int, frame: object) -> None:
+        if self._depth and not self._pending:
+            self._pending = True
+            return
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    @contextlib.contextmanager
+    def deferred(self) -> Iterator[None]:
+        """Hold back an interrupt until the block is done (then raise it)."""
+        self._depth += 1
+        try:
+            yield
+        finally:
+            self._depth -= 1
+        if self._depth == 0 and self._pending:
+            self._pending = False
+            raise KeyboardInterrupt("interrupted during a checkpoint save")
 
 
 def _resume(
