@@ -12,10 +12,15 @@ import json
 import pathlib
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from bipedrl import config as config_lib
 
-EPILOG = "Exit codes: 0 ok, 2 bad input, 3 non-finite training, 130 interrupted."
+if TYPE_CHECKING:
+    from bipedrl.env import BipedEnv
+    from bipedrl.policy import Policy
+
+EPILOG = "Exit codes: 0 ok, 2 bad input, 3 non-finite training, 130 interrupted (Ctrl-C, SIGTERM)."
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -84,6 +89,37 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=0, help="evaluation seed (default: %(default)s)")
     e.add_argument("--json", action="store_true", help="print the figures as JSON on stdout")
 
+    r = sub.add_parser(
+        "render",
+        help="record a video of a policy's greedy episodes",
+        description="Roll out greedy episodes of a policy and draw them off-screen (a camera "
+        "following the torso, the goal as a green disc, the path walked as a trail) into an "
+        "MP4 or GIF. OpenGL: MUJOCO_GL if set, else EGL, else OSMesa.",
+        epilog=EPILOG,
+    )
+    r.add_argument("policy", help="run directory, or a shipped policy such as biped4/front")
+    r.add_argument("--task", choices=TASK_NAMES, help="task (default: the policy's own)")
+    r.add_argument("--goals", help='custom goals "x,y,heading_deg;..." (metres, degrees)')
+    r.add_argument(
+        "--episodes", type=int, default=1, help="episodes per goal (default: %(default)s)"
+    )
+    r.add_argument("--stage", type=int, help="which stage's best (default: the last)")
+    r.add_argument("--seed", type=int, default=0, help="reset-noise seed (default: %(default)s)")
+    r.add_argument(
+        "--max-steps", type=int, help="cut each episode after this many actions (default: none)"
+    )
+    r.add_argument(
+        "--size", default="640x480", help="frame size WIDTHxHEIGHT, pixels (default: %(default)s)"
+    )
+    r.add_argument(
+        "-o",
+        "--out",
+        type=pathlib.Path,
+        required=True,
+        help="video to write: .mp4 (needs imageio-ffmpeg) or .gif",
+    )
+    r.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
     pl = sub.add_parser(
         "plot",
         help="draw learning curves of one or more runs",
@@ -93,6 +129,16 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument(
         "-o", "--out", type=pathlib.Path, help="PNG to write (default: <first run>/curves.png)"
     )
+    b = sub.add_parser(
+        "bench",
+        help="measure environment throughput: MJX against MuJoCo's C engine",
+        description="Control steps per second of MJX (physics alone, and the full environment "
+        "step) at several batch sizes, beside MuJoCo's C engine on one thread and "
+        "mujoco.rollout over every core, measured in one run on this machine.",
+    )
+    from bipedrl import bench
+
+    bench.add_arguments(b)
     return p
 
 
@@ -156,10 +202,9 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _eval(args: argparse.Namespace) -> int:
-    import jax
-
-    from bipedrl import dqn, evaluate, policy, training
+def _policy_and_env(args: argparse.Namespace) -> tuple[Policy, BipedEnv]:
+    """The policy named on the command line and its environment (``--task``/``--goals``)."""
+    from bipedrl import policy, training
 
     pol = policy.load_policy(args.policy, stage=args.stage)
     if args.episodes < 1:
@@ -170,17 +215,63 @@ def _eval(args: argparse.Namespace) -> int:
     env_cfg = dataclasses.replace(cfg.env, task="custom" if goals else task, goals=goals)
     stage = config_lib.StageConfig(task=env_cfg.task, total_steps=1)
     env = training.stage_env(dataclasses.replace(cfg, env=env_cfg), stage)
-    if (env.num_actions, env.observation_size) != (pol.num_actions, pol.observation_size):
-        raise ValueError(
-            f"{args.policy}: the policy was trained for {pol.num_actions} actions and "
-            f"{pol.observation_size} inputs; this environment has {env.num_actions} and "
-            f"{env.observation_size}"
-        )
+    pol.check_env(env)
+    return pol, env
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``"640x480"`` -> ``(640, 480)``; anything else raises ``ValueError`` naming it."""
+    width, sep, height = text.lower().partition("x")
+    try:
+        size = (int(width), int(height))
+    except ValueError:
+        size = (0, 0)
+    if not sep or min(size) < 1 or max(size) > 4096:
+        raise ValueError(f"--size {text!r} must be WIDTHxHEIGHT in pixels, e.g. 640x480")
+    return size
+
+
+def _render(args: argparse.Namespace) -> int:
+    from bipedrl import render
+
+    width, height = parse_size(args.size)
+    if args.out.suffix.lower() not in (".mp4", ".gif"):
+        raise ValueError(f"-o {args.out}: the video must end in .mp4 or .gif")
+    if args.max_steps is not None and args.max_steps < 1:
+        raise ValueError(f"--max-steps={args.max_steps} must be >= 1")
+    try:
+        render.select_gl_backend()
+    except RuntimeError as e:
+        raise ValueError(str(e)) from None
+    pol, env = _policy_and_env(args)
+    frames, episodes = render.render_policy(
+        env,
+        pol,
+        episodes=args.episodes,
+        seed=args.seed,
+        width=width,
+        height=height,
+        max_steps=args.max_steps,
+        progress=not args.quiet,
+    )
+    path = render.write_video(args.out, frames)
+    wins = sum(e.success for e in episodes)
+    print(f"{path}: {len(frames)} frames, {len(episodes)} episodes, {wins} reached the goal")
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    import jax
+
+    from bipedrl import dqn, evaluate
+
+    pol, env = _policy_and_env(args)
+    cfg = pol.config
     learner = dqn.make_learner(cfg.dqn, pol.num_actions, pol.motors)
     run = jax.jit(evaluate.make_evaluator(env, learner, args.episodes))
     out = jax.device_get(run(pol.params, jax.random.PRNGKey(args.seed)))
     figures = {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in out.items()}
-    figures = {"policy": str(args.policy), "task": env_cfg.task, **figures}
+    figures = {"policy": str(args.policy), "task": env.cfg.task, **figures}
     figures["episodes"] = int(figures["episodes"])
     if args.json:
         print(json.dumps(figures))
@@ -198,12 +289,19 @@ def _plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench(args: argparse.Namespace) -> int:
+    from bipedrl import bench
+
+    bench.run(args)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``bipedrl`` command."""
     args = _parser().parse_args(argv)
     from bipedrl.training import NonFiniteError
 
-    handlers = {"train": _train, "eval": _eval, "plot": _plot}
+    handlers = {"train": _train, "eval": _eval, "render": _render, "plot": _plot, "bench": _bench}
     try:
         return handlers[args.command](args)
     except NonFiniteError as e:
@@ -213,7 +311,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"bipedrl: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("bipedrl: interrupted", file=sys.stderr)
+        print(
+            "bipedrl: interrupted (a training run keeps its latest checkpoint; continue it "
+            "with --resume)",
+            file=sys.stderr,
+        )
         return 130
 
 

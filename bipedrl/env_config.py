@@ -30,6 +30,14 @@ class RewardWeights:
     The shaped sum ``(time + goal + angle + feet) / scale`` lies in ``[-0.6, 1]`` for the
     paper's weights; the environment checks at construction that any weights keep it within
     ``[-1, 1]``.
+
+    Attributes:
+        time: weight of the time term (full at step 0, falling to 0 at the episode's end).
+        goal: weight of the goal term (the fraction of the start distance covered).
+        angle: weight of the angle term (``(180 - |heading error|) / 180``).
+        feet: weight of the feet term, ``<= 0``: a penalty while the soles are closer than
+            6 cm side to side.
+        scale: the shaped sum is divided by this.
     """
 
     time: float = 25.0

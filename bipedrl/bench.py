@@ -1,0 +1,224 @@
+"""Environment throughput: MJX (physics alone and the full environment step) against the CPU
+baselines a user would otherwise pick, measured in the same run on the same machine.
+
+Measures, for each robot:
+* ``mjx_physics``: ``substeps`` x ``mjx.step`` per action, batched with ``vmap``;
+* ``mjx_env``: ``BipedEnv.step`` (physics, encoding, reward) plus the auto-reset, as the trainer
+  runs it;
+* ``c_single``: MuJoCo's C engine, one thread, ``mj_step`` with the same substeps;
+* ``c_rollout``: ``mujoco.rollout`` over all CPU cores.
+Control steps are 0.1 s actions; physics steps are ``mj_step`` calls. JIT time is reported
+apart from run time.
+
+    bipedrl bench --out bench_env.json           # GPU: full sweep
+    bipedrl bench --quick                        # CPU smoke test (CI)
+
+``benchmarks/env_throughput.py`` is the same program as a script.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from bipedrl import robots
+from bipedrl._mjx import mjx
+from bipedrl.env import make_env
+
+
+def _device() -> str:
+    d = jax.devices()[0]
+    return f"{d.platform}:{getattr(d, 'device_kind', '')}"
+
+
+def _timed(fn, *args, repeats: int):
+    """(compile seconds, best run seconds) of a jitted function."""
+    t = time.perf_counter()
+    compiled = fn.lower(*args).compile()
+    compile_s = time.perf_counter() - t
+    out = compiled(*args)
+    jax.block_until_ready(out)
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = compiled(*args)
+        jax.block_until_ready(out)
+        best = min(best, time.perf_counter() - t)
+    return compile_s, best
+
+
+def bench_mjx(robot: str, n: int, actions: int, repeats: int) -> dict:
+    """Physics-only and full-environment control steps per second at ``n`` environments."""
+    env = make_env(robot, "front")
+    spec = env.spec
+    mx = mjx.put_model(spec.model)
+    keys = jax.random.split(jax.random.PRNGKey(0), n)
+    state = jax.jit(jax.vmap(env.reset))(keys)
+
+    @jax.jit
+    def physics(data, key):
+        def one_action(d, k):
+            ctrl = jax.random.uniform(
+                k, (n, spec.motors), minval=spec.ctrl_low, maxval=spec.ctrl_high
+            )
+            d = d.replace(ctrl=ctrl)
+            d = jax.lax.scan(
+                lambda x, _: (jax.vmap(mjx.step, (None, 0))(mx, x), None),
+                d,
+                None,
+                length=spec.substeps,
+            )[0]
+            return d, None
+
+        return jax.lax.scan(one_action, data, jax.random.split(key, actions))[0]
+
+    @jax.jit
+    def full(s, key):
+        def one(s, k):
+            k_a, k_r = jax.random.split(k)
+            a = jax.random.randint(k_a, (n,), 0, env.num_actions)
+            nxt = jax.vmap(env.step)(s, a)
+            fresh = jax.vmap(env.reset)(jax.random.split(k_r, n))
+            done = nxt.done > 0
+            pick = lambda x, y: jnp.where(done.reshape((-1,) + (1,) * (x.ndim - 1)), x, y)  # noqa: E731
+            return jax.tree.map(pick, fresh, nxt), None
+
+        return jax.lax.scan(one, s, jax.random.split(key, actions))[0]
+
+    key = jax.random.PRNGKey(1)
+    c_phys, t_phys = _timed(physics, state.pipeline_state, key, repeats=repeats)
+    c_full, t_full = _timed(full, state, key, repeats=repeats)
+    return {
+        "robot": robot,
+        "num_envs": n,
+        "substeps": spec.substeps,
+        "physics_compile_s": c_phys,
+        "physics_control_steps_per_s": n * actions / t_phys,
+        "physics_steps_per_s": n * actions * spec.substeps / t_phys,
+        "env_compile_s": c_full,
+        "env_control_steps_per_s": n * actions / t_full,
+    }
+
+
+def bench_c(robot: str, actions: int, rollouts: int) -> dict:
+    """MuJoCo's C engine: one thread, and ``mujoco.rollout`` over every core."""
+    spec = robots.load(robot)
+    m = spec.model
+    rng = np.random.default_rng(0)
+    targets = rng.uniform(spec.ctrl_low, spec.ctrl_high, size=(actions, spec.motors))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("stand").id)
+    t = time.perf_counter()
+    for a in range(actions):
+        d.ctrl[:] = targets[a]
+        for _ in range(spec.substeps):
+            mujoco.mj_step(m, d)
+    single = actions / (time.perf_counter() - t)
+
+    threads = os.cpu_count() or 1
+    mujoco.mj_resetDataKeyframe(m, d, m.key("stand").id)
+    size = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    state0 = np.empty(size)
+    mujoco.mj_getState(m, d, state0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    init = np.tile(state0, (rollouts, 1))
+    ctrl = np.repeat(
+        rng.uniform(spec.ctrl_low, spec.ctrl_high, size=(rollouts, actions, spec.motors)),
+        spec.substeps,
+        axis=1,
+    )
+    datas = [mujoco.MjData(m) for _ in range(threads)]
+    rollout.rollout(m, datas, init, ctrl[:, :10])  # warm the thread pool
+    t = time.perf_counter()
+    rollout.rollout(m, datas, init, ctrl)
+    multi = rollouts * actions / (time.perf_counter() - t)
+    return {
+        "robot": robot,
+        "c_single_control_steps_per_s": single,
+        "c_rollout_control_steps_per_s": multi,
+        "c_rollout_threads": threads,
+        "c_rollout_batch": rollouts,
+    }
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The benchmark's options (shared by ``bipedrl bench`` and the script)."""
+    p.add_argument("--robots", nargs="+", default=list(robots.ROBOTS), choices=robots.ROBOTS)
+    p.add_argument("--envs", nargs="+", type=int, default=[256, 1024, 4096, 8192, 16384, 32768])
+    p.add_argument("--actions", type=int, default=50, help="actions per timed run")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--quick", action="store_true", help="tiny CPU smoke test (not a measurement)")
+    p.add_argument("--out", help="write the results as JSON here")
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Run the benchmark with parsed options, print a table and return the results."""
+    if args.quick:
+        args.envs, args.actions, args.repeats = [4], 2, 1
+    rows, base = [], []
+    for robot in args.robots:
+        base.append(
+            bench_c(
+                robot,
+                actions=20 if args.quick else 500,
+                rollouts=4 if args.quick else 4 * (os.cpu_count() or 1),
+            )
+        )
+        for n in args.envs:
+            try:
+                rows.append(bench_mjx(robot, n, args.actions, args.repeats))
+            except Exception as e:  # out of device memory at the largest counts
+                print(f"{robot} n={n}: {type(e).__name__}: {str(e)[:200]}")
+                break
+            print(json.dumps(rows[-1]), flush=True)
+    result = {
+        "device": _device(),
+        "host": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "date": time.strftime("%Y-%m-%d"),
+        "jax": jax.__version__,
+        "mujoco": mujoco.__version__,
+        "mjx": rows,
+        "c": base,
+    }
+    print(
+        f"\n{'robot':8} {'envs':>7} {'env ctrl/s':>12} {'phys ctrl/s':>12} {'x rollout':>10} "
+        f"{'env jit s':>9}"
+    )
+    for r in rows:
+        c = next(b for b in base if b["robot"] == r["robot"])
+        ratio = r["env_control_steps_per_s"] / c["c_rollout_control_steps_per_s"]
+        print(
+            f"{r['robot']:8} {r['num_envs']:>7} {r['env_control_steps_per_s']:>12,.0f} "
+            f"{r['physics_control_steps_per_s']:>12,.0f} {ratio:>10.2f} "
+            f"{r['env_compile_s']:>9.1f}"
+        )
+    for c in base:
+        print(
+            f"{c['robot']:8} C single thread {c['c_single_control_steps_per_s']:,.0f} ctrl/s; "
+            f"rollout x{c['c_rollout_threads']} {c['c_rollout_control_steps_per_s']:,.0f} ctrl/s"
+        )
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(result, f, indent=1)
+    return result
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Entry point of ``benchmarks/env_throughput.py``."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_arguments(p)
+    run(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    main()
