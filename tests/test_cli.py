@@ -88,3 +88,30 @@ def test_malformed_goals(tiny_run, capsys):
 
 def test_parse_goals():
     assert cli.parse_goals("0.3,0.1,20; -1,0,0") == ((0.3, 0.1, 20.0), (-1.0, 0.0, 0.0))
+
+
+def test_render_writes_a_gif_of_a_trained_run(tiny_run, tmp_path):
+    out = tmp_path / "front.gif"
+    argv = [
+        "render",
+        str(tiny_run),
+        "-o",
+        str(out),
+        "--episodes",
+        "1",
+        "--max-steps",
+        "4",
+        "--size",
+        "64x48",
+        "--quiet",
+    ]
+    assert cli.main(argv) == 0
+    assert out.read_bytes()[:6] in (b"GIF87a", b"GIF89a")
+
+
+def test_bench_quick_runs_and_writes_json(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert cli.main(["bench", "--quick", "--robots", "biped4", "--out", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert result["mjx"] and result["c"]
+    assert result["c"][0]["c_single_control_steps_per_s"] > 0
