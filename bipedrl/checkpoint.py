@@ -53,25 +53,11 @@ class StageCheckpoints:
 
     def save_best(self, step: int, params: Any, meta: dict[str, Any]) -> None:
         """Replace the best parameters (the caller decides that the score is higher)."""
-        self._best.save(
-            step,
-            args=ocp.args.Composite(
-                params=ocp.args.StandardSave(params), meta=ocp.args.JsonSave(meta)
-            ),
-            force=True,
-        )
-        self._best.wait_until_finished()
+        _save(self._best, step, "params", params, meta)
 
     def save_latest(self, step: int, state: Any, meta: dict[str, Any]) -> None:
         """Write a resumable checkpoint at ``step`` transitions."""
-        self._latest.save(
-            step,
-            args=ocp.args.Composite(
-                state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)
-            ),
-            force=True,
-        )
-        self._latest.wait_until_finished()
+        _save(self._latest, step, "state", state, meta)
 
     def best_meta(self) -> dict[str, Any] | None:
         """Metrics of the saved best parameters, or ``None`` when there are none yet."""
@@ -119,6 +105,15 @@ class StageCheckpoints:
         """Release Orbax's resources."""
         self._best.close()
         self._latest.close()
+
+
+def _save(
+    manager: ocp.CheckpointManager, step: int, name: str, tree: Any, meta: dict[str, Any]
+) -> None:
+    """Write ``tree`` (as item ``name``) and ``meta`` at ``step`` and wait until it is on disk."""
+    items = {name: ocp.args.StandardSave(tree), "meta": ocp.args.JsonSave(meta)}
+    manager.save(step, args=ocp.args.Composite(**items), force=True)
+    manager.wait_until_finished()
 
 
 def _abstract(tree: Any) -> Any:
