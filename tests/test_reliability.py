@@ -177,7 +177,8 @@ def test_nonfinite_parameters_stop_training_and_keep_the_last_good_checkpoints(
 # -- 3. interruption ------------------------------------------------------------------------
 
 _SCRIPT = """
-import sys, time
+import faulthandler, signal, sys, time
+faulthandler.register(signal.SIGUSR1)  # the test dumps the stacks if the process hangs
 from bipedrl import training
 from bipedrl.runlog import RunLogger
 from tests.test_reliability import CHAIN, _cfg
@@ -232,7 +233,14 @@ def test_sigterm_saves_latest_at_the_last_chunk_and_exits_130(tmp_path):
     latest = run_dir / "stage0-front" / "latest"
     _wait_for_latest(proc, latest, 2 * _cfg().loop.chunk_transitions())
     proc.send_signal(signal.SIGTERM)
-    assert proc.wait(60) == 130
+    try:
+        code = proc.wait(120)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGUSR1)  # stacks to stderr, shown with the failure
+        time.sleep(2)
+        proc.kill()
+        pytest.fail("the training process did not exit within 120 s of SIGTERM")
+    assert code == 130
     last_chunk = _rows(run_dir)[-1]["transitions"]
     assert _steps(latest)[-1] == last_chunk
     assert not [p for p in latest.iterdir() if not p.name.isdigit()], "no half-written save"
