@@ -419,9 +419,11 @@ def _train_stage(
                     row.update(ev_row)
                     meta.update(ev_row)
                     if best_score is None or float(ev["score"]) > best_score:
+                        # Bookkeeping inside the block: a signal held back during the save
+                        # is raised at its end, and must find the save recorded.
                         with interrupts.deferred():
                             ckpt.save_best(transitions, state.learner.params.online, meta)
-                        best_score = float(ev["score"])
+                            best_score = float(ev["score"])
                         row["eval/new_best"] = 1.0
                     evals += 1
                 # Every chunk, so that a crash loses at most the chunk in flight.
@@ -431,7 +433,7 @@ def _train_stage(
                         _resumable(state),
                         {"evals": evals, "best_score": best_score, **meta},
                     )
-                saved = transitions
+                    saved = transitions
                 log.record(
                     stage=index,
                     task=stage.task,

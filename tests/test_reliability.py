@@ -421,3 +421,21 @@ def test_host_and_device_memory_stay_flat_over_many_chunks():
     assert len(jax.live_arrays()) <= arrays, "nothing accumulates on the device"
     assert grown < 256 * 1024, f"host memory grew by {grown} bytes over 200 chunks"
     assert chunk.traces() == 1 and row["updated"] > 0
+
+
+def test_signal_during_a_save_is_raised_after_it_and_saves_nothing_twice(tmp_path, monkeypatch):
+    original = checkpoint.StageCheckpoints.save_latest
+    calls = []
+
+    def save_then_signal(self, step, state, meta):
+        original(self, step, state, meta)
+        calls.append(step)
+        if len(calls) == 2:
+            os.kill(os.getpid(), signal.SIGTERM)  # held back until the save block ends
+
+    monkeypatch.setattr(checkpoint.StageCheckpoints, "save_latest", save_then_signal)
+    with pytest.raises(KeyboardInterrupt):
+        training.train(_cfg(), tmp_path / "run", env=ChainEnv(CHAIN), progress=False)
+    chunk = _cfg().loop.chunk_transitions()
+    assert calls == [chunk, 2 * chunk]
+    assert _steps(tmp_path / "run" / "stage0-front" / "latest")[-1] == 2 * chunk
