@@ -11,6 +11,7 @@ import dataclasses
 import json
 import pathlib
 import sys
+import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -269,7 +270,11 @@ def _eval(args: argparse.Namespace) -> int:
     cfg = pol.config
     learner = dqn.make_learner(cfg.dqn, pol.num_actions, pol.motors)
     run = jax.jit(evaluate.make_evaluator(env, learner, args.episodes))
+    n = args.episodes * evaluate.num_goals(env)
+    print(f"evaluating {n} episodes of {env.cfg.task} in one batch ...", file=sys.stderr)
+    t0 = time.perf_counter()
     out = jax.device_get(run(pol.params, jax.random.PRNGKey(args.seed)))
+    print(f"done in {time.perf_counter() - t0:.1f} s (compilation included)", file=sys.stderr)
     figures = {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in out.items()}
     figures = {"policy": str(args.policy), "task": env.cfg.task, **figures}
     figures["episodes"] = int(figures["episodes"])
