@@ -170,9 +170,7 @@ def _train(args: argparse.Namespace) -> int:
         if args.robot:
             cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, robot=args.robot))
         if args.task:
-            cfg = dataclasses.replace(
-                cfg, env=dataclasses.replace(cfg.env, task=args.task), stages=()
-            )
+            cfg = config_lib.single_task(cfg, args.task)
         cfg = config_lib.with_overrides(cfg, args.overrides)
     elif args.overrides or args.task or args.robot:
         raise ValueError("--resume continues the saved config; drop --set, --task and --robot")

@@ -290,6 +290,21 @@ def paper_curriculum(
     )
 
 
+def single_task(cfg: TrainConfig, task: str) -> TrainConfig:
+    """``cfg`` reduced to training ``task`` from scratch: no curriculum, one stage.
+
+    The single stage's budget (``loop.total_steps``) is the curriculum's first stage's, so a
+    preset sized for its curriculum stays valid (``bipedrl train --task``).
+    """
+    _validate.choice("task", task, TASK_NAMES)
+    loop = cfg.loop
+    if cfg.stages:
+        loop = dataclasses.replace(loop, total_steps=cfg.stages[0].total_steps)
+    return dataclasses.replace(
+        cfg, env=dataclasses.replace(cfg.env, task=task), loop=loop, stages=()
+    )
+
+
 def _paper() -> TrainConfig:
     return TrainConfig(
         dqn=DQNConfig(),

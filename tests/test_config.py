@@ -230,3 +230,16 @@ def test_stage_plan_defaults_to_one_stage():
     curriculum = config.paper_curriculum(front_steps=10**6, three_steps=2 * 10**6)
     assert TrainConfig(stages=curriculum).stage_plan() == curriculum
     assert ReplayConfig(capacity=1000).rows(16) == 62
+
+
+@pytest.mark.parametrize("name", sorted(config.PRESETS))
+@pytest.mark.parametrize("task", ["front", "turn"])
+def test_single_task_keeps_every_preset_valid_with_its_first_stage_budget(name, task):
+    cfg = config.preset(name)
+    one = config.single_task(cfg, task)
+    assert one.stages == () and one.env.task == task
+    budget = cfg.stages[0].total_steps if cfg.stages else cfg.loop.total_steps
+    assert one.loop.total_steps == budget
+    assert one.stage_plan()[0].total_steps == budget
+    with pytest.raises(ValueError, match=r"task='walk'.*front"):
+        config.single_task(cfg, "walk")
