@@ -144,13 +144,18 @@ class Learner(NamedTuple):
     q_values: Callable[[Params, jax.Array], jax.Array]
 
 
-def make_learner(cfg: DQNConfig, num_actions: int, motors: int) -> Learner:
+def make_learner(
+    cfg: DQNConfig, num_actions: int, motors: int, axis_name: str | None = None
+) -> Learner:
     """Build the learner of ``cfg`` for a robot.
 
     Args:
         cfg: network, loss, optimiser and target-update settings.
         num_actions: joint actions (``3**motors``).
         motors: the robot's motors.
+        axis_name: a mapped mesh axis (inside :func:`jax.shard_map`) over which ``update``
+            averages the gradients and loss metrics of each device's own minibatch, so that
+            every device applies the same step; ``None`` outside a mapped context.
 
     Returns:
         The :class:`Learner`.
@@ -218,6 +223,8 @@ def make_learner(cfg: DQNConfig, num_actions: int, motors: int) -> Learner:
     def update(state: DQNState, batch: replay.Batch) -> tuple[DQNState, dict[str, jax.Array]]:
         online, target = state.params.online, state.params.target
         (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(online, target, batch)
+        if axis_name is not None:
+            loss, aux, grads = jax.lax.pmean((loss, aux, grads), axis_name)
         steps, opt_state = optimiser.update(grads, state.opt_state, online)
         online = optax.apply_updates(online, steps)
         updates = state.updates + 1

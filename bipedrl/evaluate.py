@@ -11,7 +11,9 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 from brax.envs.base import Env
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from bipedrl.distributed import AXIS
 from bipedrl.dqn import Learner, Params
 
 Evaluator = Callable[[Params, jax.Array], dict[str, jax.Array]]
@@ -22,12 +24,16 @@ def num_goals(env: Env) -> int:
     return int(getattr(env, "num_goals", 1))
 
 
-def make_evaluator(env: Env, learner: Learner, episodes_per_goal: int) -> Evaluator:
+def make_evaluator(
+    env: Env, learner: Learner, episodes_per_goal: int, mesh: Mesh | None = None
+) -> Evaluator:
     """A jittable ``evaluate(params, key) -> metrics`` over ``episodes_per_goal`` per goal.
 
     Every goal of the task gets the same number of episodes (``env.reset_with_goal`` where the
     environment has it); all episodes run in one batch until each is done or
-    ``env.episode_length`` actions have passed.
+    ``env.episode_length`` actions have passed. With a ``mesh`` whose size divides the number
+    of episodes, the episodes are split over its devices (XLA partitions the batch); otherwise
+    every device runs them all.
 
     Returns metrics (scalars unless noted): ``score``, ``success_rate``, ``fall_rate``,
     ``timeout_rate``, ``mean_steps_to_goal`` (over successful episodes; 0 when none),
@@ -45,9 +51,14 @@ def make_evaluator(env: Env, learner: Learner, episodes_per_goal: int) -> Evalua
     else:
         reset = jax.vmap(lambda k, _: env.reset(k))
     zeros = jnp.zeros((n,), jnp.float32)
+    split = mesh is not None and n % mesh.size == 0
 
     def evaluate(params: Params, key: jax.Array) -> dict[str, jax.Array]:
         state = reset(jax.random.split(key, n), goal_index)
+        if split:
+            state = jax.lax.with_sharding_constraint(
+                state, NamedSharding(mesh, PartitionSpec(AXIS))
+            )
         start = _torso_xy(state)
         init = {
             "state": state,

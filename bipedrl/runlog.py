@@ -22,13 +22,15 @@ class RunLogger:
         run_dir: the run directory.
         progress: show a progress line on stderr (redrawn in place on a terminal, one line per
             evaluation otherwise).
+        write: write the files; ``False`` in every process of a multi-process run but the
+            first, which alone writes the run's logs.
     """
 
-    def __init__(self, run_dir: pathlib.Path, progress: bool = True):
+    def __init__(self, run_dir: pathlib.Path, progress: bool = True, write: bool = True):
         self.run_dir = pathlib.Path(run_dir)
         self.progress = progress
-        self._file = (self.run_dir / "metrics.jsonl").open("a")
-        self._tb = SummaryWriter(str(self.run_dir / "tb"))
+        self._file = (self.run_dir / "metrics.jsonl").open("a") if write else None
+        self._tb = SummaryWriter(str(self.run_dir / "tb")) if write else None
         self._tty = sys.stderr.isatty()
         self._stage = ""
         self._total = 0
@@ -65,6 +67,8 @@ class RunLogger:
         values: dict[str, Any],
     ) -> None:
         """Write one row and update the progress line."""
+        if self._file is None or self._tb is None:
+            return
         row = {
             "stage": stage,
             "task": task,
@@ -103,14 +107,19 @@ class RunLogger:
             print(file=sys.stderr)
 
     def plot(self) -> pathlib.Path | None:
-        """Draw ``curves.png`` (score and mean Q against episodes) from ``metrics.jsonl``."""
+        """Draw ``curves.png`` (score and mean Q against episodes) from ``metrics.jsonl``;
+        ``None`` where this logger writes nothing."""
+        if self._file is None:
+            return None
         self._file.flush()
         return plotting.plot_runs([self.run_dir], self.run_dir / "curves.png")
 
     def close(self) -> None:
         """Flush and close the files."""
-        self._file.close()
-        self._tb.close()
+        if self._file is not None:
+            self._file.close()
+        if self._tb is not None:
+            self._tb.close()
 
 
 def _clean(v: Any) -> Any:

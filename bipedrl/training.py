@@ -26,8 +26,9 @@ import jax.numpy as jnp
 import numpy as np
 from brax.envs.base import Env, State
 from flax import struct
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from bipedrl import checkpoint, dqn, evaluate, replay
+from bipedrl import checkpoint, distributed, dqn, evaluate, replay
 from bipedrl import config as config_lib
 from bipedrl.config import StageConfig, TrainConfig
 from bipedrl.env import make_env
@@ -95,10 +96,47 @@ def _zero_nonfinite(tree: Any) -> Any:
     return jax.tree.map(fix, tree)
 
 
+def state_specs() -> TrainState:
+    """Partition specs of a :class:`TrainState` over the mesh axis (a pytree prefix).
+
+    The environments and the replay buffer's environment columns are split over
+    :data:`distributed.AXIS`; the learner, key and counters are replicated.
+    """
+    one = PartitionSpec()
+    return TrainState(
+        env_state=PartitionSpec(distributed.AXIS),
+        buffer=replay.ReplayState(data=PartitionSpec(None, distributed.AXIS), row=one, filled=one),
+        learner=one,
+        key=one,
+        transitions=one,
+        episodes=one,
+    )
+
+
+def state_shardings(mesh: Mesh) -> TrainState:
+    """:func:`state_specs` as :class:`NamedSharding` of ``mesh`` (a pytree prefix)."""
+    return jax.tree.map(
+        lambda spec: NamedSharding(mesh, spec),
+        state_specs(),
+        is_leaf=lambda x: isinstance(x, PartitionSpec),
+    )
+
+
 def make_chunk(
-    env: Env, learner: dqn.Learner, cfg: TrainConfig, stage: StageConfig, teacher: bool
+    env: Env,
+    learner: dqn.Learner,
+    cfg: TrainConfig,
+    stage: StageConfig,
+    teacher: bool,
+    mesh: Mesh | None = None,
 ) -> Chunk:
-    """Build the jitted chunk of one stage.
+    """Build the jitted chunk of one stage, run on every device of ``mesh``.
+
+    Each device steps ``num_envs / D`` environments, writes their columns of the buffer,
+    samples ``batch_size / D`` transitions from its own columns, and applies the gradient
+    averaged over the devices, so the replicated learner stays identical everywhere
+    (``learner`` must be built with ``axis_name=distributed.AXIS``). One device is a mesh of
+    one on the same path.
 
     Args:
         env: a Brax-style environment with int actions and ``num_actions``.
@@ -106,12 +144,17 @@ def make_chunk(
         cfg: the run configuration.
         stage: the stage (its teacher settings).
         teacher: whether a teacher's parameters act (generations after the first).
+        mesh: the 1-D device mesh (default: :func:`distributed.make_mesh`, every device).
 
     Returns:
         A :class:`Chunk` whose ``run(state, teacher_params)`` donates ``state``.
     """
-    n = cfg.loop.num_envs
+    mesh = mesh if mesh is not None else distributed.make_mesh()
+    devices = mesh.size
+    distributed.check_divisible(cfg.loop.num_envs, cfg.dqn.batch_size, devices)
+    n = cfg.loop.num_envs // devices  # environments per device
     d = cfg.dqn
+    local_batch = d.batch_size // devices
     starts = learning_starts(cfg)
     reset = jax.vmap(env.reset)
     step = jax.vmap(env.step)
@@ -119,14 +162,17 @@ def make_chunk(
 
     def updates(learner_state: dqn.DQNState, buffer: replay.ReplayState, key: jax.Array):
         def one(ls: dqn.DQNState, k: jax.Array):
-            batch = replay.sample(buffer, k, d.batch_size, d.n_step, d.gamma)
+            batch = replay.sample(buffer, k, local_batch, d.n_step, d.gamma)
             return learner.update(ls, batch)
 
         ls, m = jax.lax.scan(one, learner_state, jax.random.split(key, d.updates_per_step))
         return ls, jax.tree.map(jnp.mean, m)
 
     def vector_step(s: TrainState, teacher_params: Any):
-        key, k_act, k_teach, k_reset, k_upd = jax.random.split(s.key, 5)
+        key, *local = jax.random.split(s.key, 5)
+        # The key is replicated; each device draws its own actions, resets and samples.
+        here = jax.lax.axis_index(distributed.AXIS)
+        k_act, k_teach, k_reset, k_upd = (jax.random.fold_in(k, here) for k in local)
         obs = s.env_state.obs
         eps = dqn.epsilon(d, s.transitions)
         act = learner.act(s.learner.params.online, obs, k_act, eps)
@@ -155,7 +201,7 @@ def make_chunk(
             ),
         )
         env_state = _where_done(done, reset(jax.random.split(k_reset, n)), nxt)
-        ready = buffer.filled * n >= starts
+        ready = buffer.filled * cfg.loop.num_envs >= starts
         zero_metrics = jax.tree.map(
             lambda x: jnp.zeros(x.shape, x.dtype),
             jax.eval_shape(updates, s.learner, buffer, k_upd)[1],
@@ -166,26 +212,30 @@ def make_chunk(
             lambda: (s.learner, zero_metrics),
         )
         metric = lambda name: jnp.sum(nxt.metrics.get(name, jnp.zeros_like(nxt.reward)) * done)  # noqa: E731
-        out = {
-            **m,
-            "updated": ready.astype(jnp.float32),
-            "epsilon": eps,
-            "reward": jnp.mean(reward),
-            "ended": jnp.sum(done.astype(jnp.float32)),
-            "ended_success": metric("success"),
-            "ended_fall": metric("fall"),
-            "ended_reward": jnp.sum(reward * done),
-            "nonfinite": jnp.sum(
-                jnp.maximum(nxt.metrics.get("nonfinite", jnp.zeros_like(reward)), fault)
-            ),
-        }
+        totals = jax.lax.psum(
+            {
+                "reward": jnp.sum(reward),
+                "ended": jnp.sum(done.astype(jnp.float32)),
+                "ended_success": metric("success"),
+                "ended_fall": metric("fall"),
+                "ended_reward": jnp.sum(reward * done),
+                "nonfinite": jnp.sum(
+                    jnp.maximum(nxt.metrics.get("nonfinite", jnp.zeros_like(reward)), fault)
+                ),
+                "episodes": jnp.sum(done).astype(jnp.int32),
+            },
+            distributed.AXIS,
+        )
+        episodes = totals.pop("episodes")
+        totals["reward"] = totals["reward"] / cfg.loop.num_envs
+        out = {**m, **totals, "updated": ready.astype(jnp.float32), "epsilon": eps}
         new = TrainState(
             env_state=env_state,
             buffer=buffer,
             learner=learner_state,
             key=key,
-            transitions=s.transitions + n,
-            episodes=s.episodes + jnp.sum(done).astype(jnp.int32),
+            transitions=s.transitions + cfg.loop.num_envs,
+            episodes=s.episodes + episodes,
         )
         return new, out
 
@@ -204,36 +254,59 @@ def make_chunk(
                 out[k] = jnp.sum(per_step[k] * w) / jnp.maximum(jnp.sum(w), 1.0)
         return s, out
 
-    return Chunk(run=jax.jit(chunk, donate_argnums=0), traces=lambda: traces[0])
+    specs = state_specs()
+    # check_vma=False: MJX's solver mixes per-device and replicated values in lax.cond
+    # branches, which the varying-axes type check refuses; the learner's replication rests
+    # on the gradient pmean instead (tests/test_distributed.py checks it).
+    sharded = jax.shard_map(
+        chunk,
+        mesh=mesh,
+        in_specs=(specs, PartitionSpec()),
+        out_specs=(specs, PartitionSpec()),
+        check_vma=False,
+    )
+    return Chunk(run=jax.jit(sharded, donate_argnums=0), traces=lambda: traces[0])
 
 
 def init_state(
-    env: Env, learner: dqn.DQNState | None, learner_fns: dqn.Learner, cfg: TrainConfig, key
+    env: Env,
+    learner: dqn.DQNState | None,
+    learner_fns: dqn.Learner,
+    cfg: TrainConfig,
+    key: jax.Array,
+    mesh: Mesh | None = None,
 ) -> TrainState:
-    """A fresh :class:`TrainState`; ``learner`` replaces the freshly initialised learner."""
+    """A fresh :class:`TrainState` laid out over ``mesh`` (:func:`state_shardings`; default
+    every device).
+
+    ``learner`` replaces the freshly initialised learner. Every process of a multi-process
+    run computes the same state from the same ``key``.
+    """
     n = cfg.loop.num_envs
-    k_env, k_net, k_run = jax.random.split(key, 3)
-    env_state = jax.jit(jax.vmap(env.reset))(jax.random.split(k_env, n))
-    obs1 = jax.tree.map(lambda x: x[0], env_state.obs)
-    if learner is None:
-        learner = learner_fns.init(k_net, env_state.obs[:1])
-    example = replay.Transition(
-        obs=obs1,
-        action=jnp.zeros((), jnp.int32),
-        reward=jnp.zeros((), jnp.float32),
-        next_obs=obs1,
-        terminal=jnp.zeros((), bool),
-        done=jnp.zeros((), bool),
-    )
-    buffer = replay.init(example, cfg.replay.rows(n), n)
-    return TrainState(
-        env_state=env_state,
-        buffer=buffer,
-        learner=learner,
-        key=k_run,
-        transitions=jnp.int32(0),
-        episodes=jnp.int32(0),
-    )
+
+    def build(key: jax.Array) -> TrainState:
+        k_env, k_net, k_run = jax.random.split(key, 3)
+        env_state = jax.vmap(env.reset)(jax.random.split(k_env, n))
+        obs1 = jax.tree.map(lambda x: x[0], env_state.obs)
+        example = replay.Transition(
+            obs=obs1,
+            action=jnp.zeros((), jnp.int32),
+            reward=jnp.zeros((), jnp.float32),
+            next_obs=obs1,
+            terminal=jnp.zeros((), bool),
+            done=jnp.zeros((), bool),
+        )
+        return TrainState(
+            env_state=env_state,
+            buffer=replay.init(example, cfg.replay.rows(n), n),
+            learner=learner_fns.init(k_net, env_state.obs[:1]) if learner is None else learner,
+            key=k_run,
+            transitions=jnp.int32(0),
+            episodes=jnp.int32(0),
+        )
+
+    mesh = mesh if mesh is not None else distributed.make_mesh()
+    return jax.jit(build, out_shardings=state_shardings(mesh))(np.asarray(key))
 
 
 class StageResult(NamedTuple):
@@ -272,19 +345,25 @@ def prepare_run_dir(
         return old, run_dir
     if cfg is None:
         raise RunError("a config is needed unless resuming")
-    if run_dir.exists() and any(run_dir.iterdir()):
+    replace = run_dir.exists() and any(run_dir.iterdir())
+    if replace:
         if not saved.is_file():
             raise RunError(f"{run_dir}: exists, is not empty and is not a bipedrl run; not touched")
         if not overwrite:
             raise RunError(f"{run_dir}: already holds a run; use --resume or --overwrite")
-        shutil.rmtree(run_dir)
-    try:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        tmp = run_dir / "config.json.tmp"
-        tmp.write_text(config_lib.to_json(cfg))
-        tmp.replace(saved)
-    except OSError as e:
-        raise RunError(f"{run_dir}: cannot write the run directory ({e.strerror})") from e
+    # Every process has checked before the first one changes anything.
+    distributed.barrier("run-dir-checked")
+    if distributed.is_primary():
+        try:
+            if replace:
+                shutil.rmtree(run_dir)
+            run_dir.mkdir(parents=True, exist_ok=True)
+            tmp = run_dir / "config.json.tmp"
+            tmp.write_text(config_lib.to_json(cfg))
+            tmp.replace(saved)
+        except OSError as e:
+            raise RunError(f"{run_dir}: cannot write the run directory ({e.strerror})") from e
+    distributed.barrier("run-dir-ready")
     return cfg, run_dir
 
 
@@ -335,12 +414,16 @@ def train(
         KeyboardInterrupt: Ctrl-C or SIGTERM (in the main thread); ``latest`` then holds the
             last completed chunk, and ``resume`` continues from it.
     """
+    mesh = distributed.make_mesh()
+    if cfg is not None:
+        distributed.check_divisible(cfg.loop.num_envs, cfg.dqn.batch_size, mesh.size)
     cfg, run_dir = prepare_run_dir(cfg, workdir, resume, overwrite)
     root = jax.random.PRNGKey(cfg.loop.seed)
     results: list[StageResult] = []
     teacher_params = None
     interrupts = Interrupts()
-    with interrupts, RunLogger(run_dir, progress=progress) as log:
+    primary = distributed.is_primary()
+    with interrupts, RunLogger(run_dir, progress=progress and primary, write=primary) as log:
         for index, stage in enumerate(cfg.stage_plan()):
             result, teacher_params = _train_stage(
                 cfg,
@@ -352,6 +435,7 @@ def train(
                 jax.random.fold_in(root, index),
                 log,
                 interrupts,
+                mesh,
             )
             results.append(result)
         log.plot()
@@ -368,17 +452,20 @@ def _train_stage(
     key: jax.Array,
     log: RunLogger,
     interrupts: Interrupts,
+    mesh: Mesh,
 ) -> tuple[StageResult, Any]:
     env = env if env is not None else stage_env(cfg, stage)
-    write_env_spec(run_dir, env)
+    primary = distributed.is_primary()
+    if primary:
+        write_env_spec(run_dir, env)
     motors = int(getattr(env, "motors", 0))
-    learner = dqn.make_learner(cfg.dqn, int(env.num_actions), motors)
+    learner = dqn.make_learner(cfg.dqn, int(env.num_actions), motors, axis_name=distributed.AXIS)
     path = checkpoint.stage_dir(run_dir, index, stage.task)
     ckpt = checkpoint.StageCheckpoints(path)
     done_marker = path / "done.json"
     try:
         k_init, k_eval = jax.random.split(key)
-        state = init_state(env, None, learner, cfg, k_init)
+        state = init_state(env, None, learner, cfg, k_init, mesh)
         if done_marker.is_file():
             params, best = ckpt.restore_best(state.learner.params.online)
             return StageResult(index, stage.task, path, best), params
@@ -388,32 +475,36 @@ def _train_stage(
             )
             state = state.replace(learner=state.learner.replace(params=start))
         state, evals, best_score = _resume(ckpt, state)
-        chunk = make_chunk(env, learner, cfg, stage, teacher=teacher_params is not None)
-        evaluator = jax.jit(evaluate.make_evaluator(env, learner, cfg.loop.eval_episodes))
-        teacher_arg = teacher_params if teacher_params is not None else jnp.zeros(())
-        log.start_stage(index, stage.task, stage.total_steps, int(state.transitions))
+        chunk = make_chunk(env, learner, cfg, stage, teacher_params is not None, mesh)
+        evaluator = jax.jit(
+            evaluate.make_evaluator(env, learner, cfg.loop.eval_episodes, mesh=mesh)
+        )
+        teacher_arg = teacher_params if teacher_params is not None else np.zeros((), np.float32)
+        transitions = int(distributed.to_host(state.transitions))
+        log.start_stage(index, stage.task, stage.total_steps, transitions)
         t0 = time.perf_counter()
-        next_eval = (int(state.transitions) // cfg.loop.eval_every + 1) * cfg.loop.eval_every
-        saved = int(state.transitions)
+        next_eval = (transitions // cfg.loop.eval_every + 1) * cfg.loop.eval_every
+        saved = transitions
         try:
-            while int(state.transitions) < stage.total_steps:
+            while transitions < stage.total_steps:
                 t_chunk = time.perf_counter()
                 state, m = chunk.run(state, teacher_arg)
-                m = jax.device_get(m)
-                transitions = int(state.transitions)
+                m = distributed.to_host(m)
+                transitions = int(distributed.to_host(state.transitions))
+                episodes = int(distributed.to_host(state.episodes))
                 now = time.perf_counter()
                 _check_finite(m, state, ckpt)
                 row = {"train/" + k: float(v) for k, v in m.items()}
                 # The first chunk of a process includes compilation.
                 row["train/chunk_s"] = now - t_chunk
                 row["train/steps_per_s"] = cfg.loop.chunk_transitions() / (now - t_chunk)
-                meta = {"transitions": transitions, "episodes": int(state.episodes)}
+                meta = {"transitions": transitions, "episodes": episodes}
                 final = transitions >= stage.total_steps
                 if transitions >= next_eval or final:
                     next_eval = (transitions // cfg.loop.eval_every + 1) * cfg.loop.eval_every
                     t_eval = time.perf_counter()
-                    ev_key = jax.random.fold_in(k_eval, evals)
-                    ev = jax.device_get(evaluator(state.learner.params.online, ev_key))
+                    ev_key = np.asarray(jax.random.fold_in(k_eval, evals))
+                    ev = distributed.to_host(evaluator(state.learner.params.online, ev_key))
                     row["eval/seconds"] = time.perf_counter() - t_eval
                     ev_row = {"eval/" + k: _scalar(v) for k, v in ev.items()}
                     row.update(ev_row)
@@ -438,7 +529,7 @@ def _train_stage(
                     stage=index,
                     task=stage.task,
                     transitions=transitions,
-                    episodes=int(state.episodes),
+                    episodes=episodes,
                     wall_s=now - t0,
                     values=row,
                 )
@@ -446,7 +537,9 @@ def _train_stage(
             with interrupts.deferred():
                 _save_interrupted(ckpt, state, saved, evals, best_score)
             raise
-        done_marker.write_text(json.dumps({"best_score": best_score}))
+        if primary:
+            done_marker.write_text(json.dumps({"best_score": best_score}))
+        distributed.barrier(f"stage{index}-done")
         params, best = ckpt.restore_best(state.learner.params.online)
         log.end_stage()
         return StageResult(index, stage.task, path, best), params
@@ -483,10 +576,9 @@ def _save_interrupted(
     leaves = jax.tree.leaves(_resumable(state))
     if any(x.is_deleted() for x in leaves if isinstance(x, jax.Array)):
         return
-    transitions = int(state.transitions)
-    finite = all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree.leaves(state.learner.params))
-    if transitions > saved and finite:
-        meta = {"transitions": transitions, "episodes": int(state.episodes)}
+    transitions = int(distributed.to_host(state.transitions))
+    if transitions > saved and _all_finite(state.learner.params):
+        meta = {"transitions": transitions, "episodes": int(distributed.to_host(state.episodes))}
         ckpt.save_latest(
             transitions, _resumable(state), {"evals": evals, "best_score": best_score, **meta}
         )
@@ -550,18 +642,28 @@ def _resume(
     return state, int(meta["evals"]), meta["best_score"]
 
 
+@jax.jit
+def _finite(tree: Any) -> jax.Array:
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(tree)]))
+
+
+def _all_finite(tree: Any) -> bool:
+    """Whether every value of a (replicated) tree of float arrays is finite."""
+    return bool(distributed.to_host(_finite(tree)))
+
+
 class NonFiniteError(RuntimeError):
     """Training produced a non-finite loss or parameters; the checkpoints were left as they were."""
 
 
 def _check_finite(m: dict[str, Any], state: TrainState, ckpt: checkpoint.StageCheckpoints) -> None:
     bad = [k for k in ("loss", "q_mean", "grad_norm") if k in m and not np.isfinite(m[k])]
-    leaves = jax.tree.leaves(state.learner.params.online)
-    if not all(bool(jnp.all(jnp.isfinite(x))) for x in leaves):
+    if not _all_finite(state.learner.params.online):
         bad.append("parameters")
     if bad:
         raise NonFiniteError(
-            f"non-finite {', '.join(bad)} at {int(state.transitions)} transitions; stopped. "
+            f"non-finite {', '.join(bad)} at {int(distributed.to_host(state.transitions))} "
+            "transitions; stopped. "
             f"The last good checkpoints in {ckpt.path} are untouched. Try a lower "
             "dqn.learning_rate or dqn.max_grad_norm > 0."
         )

@@ -26,7 +26,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import bipedrl
-from bipedrl import actions, checkpoint, cli, config, dqn, load_policy, training
+from bipedrl import actions, checkpoint, cli, config, distributed, dqn, load_policy, training
 from bipedrl.env import MAX_QVEL
 
 from .toy_env import ChainEnv
@@ -112,7 +112,7 @@ class FaultyChainEnv(ChainEnv):
 def test_nonfinite_transitions_never_reach_the_buffer_and_training_goes_on():
     cfg = _cfg()
     env = FaultyChainEnv(CHAIN)
-    learner = dqn.make_learner(cfg.dqn, env.num_actions, 0)
+    learner = dqn.make_learner(cfg.dqn, env.num_actions, 0, axis_name=distributed.AXIS)
     chunk = training.make_chunk(env, learner, cfg, cfg.stage_plan()[0], teacher=False)
     state = training.init_state(env, None, learner, cfg, jax.random.PRNGKey(0))
     faults = 0.0
@@ -400,7 +400,7 @@ def test_action_encode_decode_round_trip(motors, data):
 def test_host_and_device_memory_stay_flat_over_many_chunks():
     cfg = _cfg(chunk_steps=5, num_envs=4)
     env = ChainEnv(CHAIN)
-    learner = dqn.make_learner(cfg.dqn, env.num_actions, 0)
+    learner = dqn.make_learner(cfg.dqn, env.num_actions, 0, axis_name=distributed.AXIS)
     chunk = training.make_chunk(env, learner, cfg, cfg.stage_plan()[0], teacher=False)
     state = training.init_state(env, None, learner, cfg, jax.random.PRNGKey(0))
 

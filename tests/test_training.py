@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from bipedrl import checkpoint, config, dqn, evaluate, load_policy, training
+from bipedrl import checkpoint, config, distributed, dqn, evaluate, load_policy, training
 from bipedrl.runlog import RunLogger
 
 from .toy_env import ChainEnv
@@ -115,7 +115,7 @@ def test_same_seed_same_metrics_other_seed_differs(chain_run, tmp_path):
 def test_the_chunk_is_traced_once():
     cfg = _cfg()
     env = ChainEnv(CHAIN)
-    learner = dqn.make_learner(cfg.dqn, env.num_actions, 0)
+    learner = dqn.make_learner(cfg.dqn, env.num_actions, 0, axis_name=distributed.AXIS)
     stage = cfg.stage_plan()[0]
     chunk = training.make_chunk(env, learner, cfg, stage, teacher=False)
     state = training.init_state(env, None, learner, cfg, jax.random.PRNGKey(0))
@@ -127,13 +127,18 @@ def test_the_chunk_is_traced_once():
 
 
 def test_generation_learns_from_its_teacher(chain_run, tmp_path):
-    """Stage 1 acts with stage 0's greedy policy (+1 % noise) and learns a new network."""
+    """Stage 1 acts with stage 0's greedy policy (+10 % noise) and learns a new network."""
     cfg = _cfg()
     cfg = config.TrainConfig(
         dqn=cfg.dqn,
         replay=cfg.replay,
         loop=cfg.loop,
-        stages=(config.StageConfig("front", 8000), config.StageConfig("three", 4000)),
+        # 10 % teacher noise: learning off-policy from a near-deterministic teacher alone
+        # leaves the values of the actions it never takes unlearned.
+        stages=(
+            config.StageConfig("front", 8000),
+            config.StageConfig("three", 4000, teacher_epsilon=0.1),
+        ),
     )
     results = training.train(cfg, tmp_path / "gen", env=ChainEnv(CHAIN), progress=False)
     assert [r.stage for r in results] == [0, 1]
@@ -172,7 +177,7 @@ def test_resume_continues_after_an_interruption(tmp_path, monkeypatch):
 def test_checkpoint_round_trip_gives_identical_pytrees(tmp_path):
     cfg = _cfg()
     env = ChainEnv(CHAIN)
-    learner = dqn.make_learner(cfg.dqn, env.num_actions, 0)
+    learner = dqn.make_learner(cfg.dqn, env.num_actions, 0, axis_name=distributed.AXIS)
     state = training.init_state(env, None, learner, cfg, jax.random.PRNGKey(3))
     ckpt = checkpoint.StageCheckpoints(tmp_path / "s")
     saved = training._resumable(state)
@@ -201,7 +206,7 @@ def test_bad_run_directories_are_refused_and_left_untouched(tmp_path):
 def test_evaluator_counts_every_goal():
     env = ChainEnv(CHAIN)
     cfg = _cfg()
-    learner = dqn.make_learner(cfg.dqn, env.num_actions, 0)
+    learner = dqn.make_learner(cfg.dqn, env.num_actions, 0, axis_name=distributed.AXIS)
     params = learner.init(jax.random.PRNGKey(0), jnp.zeros((1, env.observation_size))).params
     out = jax.jit(evaluate.make_evaluator(env, learner, 3))(params.online, jax.random.PRNGKey(0))
     assert float(out["episodes"]) == 3
