@@ -73,6 +73,21 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--overwrite", action="store_true", help="replace a run already in --run-dir")
     t.add_argument("--quiet", action="store_true", help="no progress line")
     t.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    multi = t.add_argument_group(
+        "several processes (jax.distributed; see docs/scaling.md)",
+        "Start one process per host with the same arguments and its own --process-id; "
+        "--run-dir must be on a file system all hosts share. Each defaults to the environment "
+        "variable in brackets.",
+    )
+    multi.add_argument(
+        "--coordinator", metavar="HOST:PORT", help="process 0's address [JAX_COORDINATOR_ADDRESS]"
+    )
+    multi.add_argument(
+        "--num-processes", type=int, metavar="N", help="processes in the run [JAX_NUM_PROCESSES]"
+    )
+    multi.add_argument(
+        "--process-id", type=int, metavar="I", help="this process, 0..N-1 [JAX_PROCESS_ID]"
+    )
 
     e = sub.add_parser(
         "eval",
@@ -162,7 +177,9 @@ def parse_goals(text: str) -> tuple[tuple[float, float, float], ...]:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from bipedrl import training
+    from bipedrl import distributed, training
+
+    distributed.initialize(args.coordinator, args.num_processes, args.process_id)
 
     cfg = None
     if not args.resume:
@@ -183,6 +200,8 @@ def _train(args: argparse.Namespace) -> int:
     results = training.train(
         cfg, run_dir, resume=args.resume, overwrite=args.overwrite, progress=not args.quiet
     )
+    if not distributed.is_primary():
+        return 0
     summary = {
         "run_dir": str(run_dir),
         "stages": [{"stage": r.stage, "task": r.task, "best": r.best} for r in results],

@@ -115,3 +115,26 @@ def test_bench_quick_runs_and_writes_json(tmp_path, capsys):
     result = json.loads(out.read_text())
     assert result["mjx"] and result["c"]
     assert result["c"][0]["c_single_control_steps_per_s"] > 0
+
+
+def test_train_joins_a_multi_process_run_through_jax_distributed(monkeypatch, tmp_path):
+    import jax
+
+    seen = {}
+
+    def initialize(**kwargs):
+        seen.update(kwargs)
+        raise ValueError("stopped after initialize")
+
+    monkeypatch.setattr(jax.distributed, "initialize", initialize)
+    argv = ["train", "--preset", "quick", "-o", str(tmp_path / "run")]
+    flags = ["--coordinator", "host0:1234", "--num-processes", "2", "--process-id", "1"]
+    assert cli.main([*argv, *flags]) == 2
+    assert seen == {"coordinator_address": "host0:1234", "num_processes": 2, "process_id": 1}
+    seen.clear()
+    monkeypatch.setenv("JAX_COORDINATOR_ADDRESS", "host1:99")
+    monkeypatch.setenv("JAX_NUM_PROCESSES", "4")
+    monkeypatch.setenv("JAX_PROCESS_ID", "3")
+    assert cli.main(argv) == 2
+    assert seen == {"coordinator_address": "host1:99", "num_processes": 4, "process_id": 3}
+    assert not (tmp_path / "run").exists(), "nothing written before the runtime is up"
