@@ -6,11 +6,11 @@ out=$1
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 python3 -c "import jax,mujoco;print(jax.__version__,mujoco.__version__,jax.devices())" | tee -a "$out/gpu.txt"
-timeout 170 python3 benchmarks/env_throughput.py --robots biped4 --envs 4096 16384 \
+timeout 150 python3 benchmarks/env_throughput.py --robots biped4 --envs 4096 16384 \
   --out "$out/bench_env.json" 2>&1 | grep -v "^{" | tee "$out/bench_env.txt"
-(sleep 200; nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv >>"$out/gpu.txt") &
+(sleep 170; nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv >>"$out/gpu.txt") &
 C="--preset gpu --task front --set dqn.epsilon_decay_steps=5000000"
-bash benchmarks/train_parallel.sh "$out" 300 100 \
+bash benchmarks/train_parallel.sh "$out" 240 100 \
   b4_prog_rich "$C --set env.reward=progress --set env.observation=rich" \
   b6_prog_rich "$C --robot biped6 --set env.reward=progress --set env.observation=rich" \
   b4_paper_bin "$C"
