@@ -29,9 +29,9 @@ def stage_dir(run_dir: pathlib.Path, index: int, task: str) -> pathlib.Path:
     return pathlib.Path(run_dir) / f"stage{index}-{task}"
 
 
-def _manager(path: pathlib.Path, keep: int) -> ocp.CheckpointManager:
+def _manager(path: pathlib.Path, keep: int, read_only: bool = False) -> ocp.CheckpointManager:
     options = ocp.CheckpointManagerOptions(
-        max_to_keep=keep, create=True, enable_async_checkpointing=False
+        max_to_keep=keep, create=not read_only, enable_async_checkpointing=False
     )
     return ocp.CheckpointManager(path.absolute(), options=options)
 
@@ -41,15 +41,22 @@ class StageCheckpoints:
 
     Args:
         path: the stage folder.
+        read_only: open ``best`` alone, creating and changing nothing (a shipped policy in an
+            installed package); saving and :meth:`restore_latest` are then refused.
     """
 
-    def __init__(self, path: pathlib.Path):
+    def __init__(self, path: pathlib.Path, read_only: bool = False):
         self.path = pathlib.Path(path)
         try:
-            self._best = _manager(self.path / "best", keep=1)
-            self._latest = _manager(self.path / "latest", keep=2)
+            self._best = _manager(self.path / "best", keep=1, read_only=read_only)
+            self._latest = None if read_only else _manager(self.path / "latest", keep=2)
         except Exception as e:  # Orbax reads the folders' metadata on opening.
             raise CheckpointError(f"{self.path}: cannot open the checkpoints ({e!r})") from e
+
+    def _writable_latest(self) -> ocp.CheckpointManager:
+        if self._latest is None:
+            raise CheckpointError(f"{self.path}: opened read-only; latest is not available")
+        return self._latest
 
     def save_best(self, step: int, params: Any, meta: dict[str, Any]) -> None:
         """Replace the best parameters (the caller decides that the score is higher)."""
@@ -57,7 +64,7 @@ class StageCheckpoints:
 
     def save_latest(self, step: int, state: Any, meta: dict[str, Any]) -> None:
         """Write a resumable checkpoint at ``step`` transitions."""
-        _save(self._latest, step, "state", state, meta)
+        _save(self._writable_latest(), step, "state", state, meta)
 
     def best_meta(self) -> dict[str, Any] | None:
         """Metrics of the saved best parameters, or ``None`` when there are none yet."""
@@ -81,11 +88,12 @@ class StageCheckpoints:
 
     def restore_latest(self, like: Any) -> tuple[Any, dict[str, Any]] | None:
         """The latest resumable state (shaped like ``like``) and its metadata, if any."""
-        step = self._latest.latest_step()
+        latest = self._writable_latest()
+        step = latest.latest_step()
         if step is None:
             return None
         out = self._restore(
-            self._latest,
+            latest,
             step,
             state=ocp.args.StandardRestore(_abstract(like)),
             meta=ocp.args.JsonRestore(),
@@ -104,7 +112,8 @@ class StageCheckpoints:
     def close(self) -> None:
         """Release Orbax's resources."""
         self._best.close()
-        self._latest.close()
+        if self._latest is not None:
+            self._latest.close()
 
 
 def _save(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import pathlib
+import shutil
 from typing import Any
 
 import jax
@@ -138,7 +139,7 @@ def load_policy(
         path = checkpoint.stage_dir(run_dir, i, plan[i].task)
         if not (path / "best").is_dir():
             continue
-        ckpt = checkpoint.StageCheckpoints(path)
+        ckpt = checkpoint.StageCheckpoints(path, read_only=True)
         try:
             if ckpt.best_meta() is None:
                 continue
@@ -159,3 +160,45 @@ def load_policy(
             policy.check_env(env)
         return policy
     raise checkpoint.CheckpointError(f"{run_dir}: no best checkpoint in any stage yet")
+
+
+def export_policy(
+    run_dir: pathlib.Path | str,
+    dest: pathlib.Path | str,
+    figures: dict[str, Any] | None = None,
+    stage: int | None = None,
+) -> pathlib.Path:
+    """Copy a run's best parameters, with what loads them, into a small policy folder.
+
+    ``dest`` gets ``config.json``, ``env.json``, the stage's ``best/`` checkpoint and, where
+    given, ``eval.json`` (evaluation figures); :func:`load_policy` reads it like a run
+    directory. Shipped policies are exported into ``POLICIES_DIR/<robot>/<task>``.
+
+    Args:
+        run_dir: a run directory.
+        dest: the new folder; it must not exist (nothing is overwritten).
+        figures: evaluation figures to keep beside it (``bipedrl eval --json``).
+        stage: which stage's best (default: the last stage that has one).
+
+    Returns:
+        ``dest``.
+
+    Raises:
+        CheckpointError: no loadable best checkpoint in ``run_dir``.
+        FileExistsError: ``dest`` exists.
+    """
+    run_dir, dest = pathlib.Path(run_dir), pathlib.Path(dest)
+    pol = load_policy(run_dir, stage=stage)
+    if dest.exists():
+        raise FileExistsError(f"{dest}: exists; export into a new folder")
+    source = checkpoint.stage_dir(run_dir, pol.stage, pol.task)
+    tmp = dest.with_name(dest.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    (tmp / source.name).mkdir(parents=True)
+    for name in ("config.json", "env.json"):
+        shutil.copy2(run_dir / name, tmp / name)
+    shutil.copytree(source / "best", tmp / source.name / "best")
+    if figures is not None:
+        (tmp / "eval.json").write_text(json.dumps(figures, indent=1) + "\n")
+    tmp.rename(dest)
+    return dest

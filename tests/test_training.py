@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from bipedrl import checkpoint, config, distributed, dqn, evaluate, load_policy, training
+from bipedrl.policy import export_policy
 from bipedrl.runlog import RunLogger
 
 from .toy_env import ChainEnv
@@ -98,6 +99,29 @@ def test_load_policy_picks_the_trainers_actions(chain_run):
     obs = jnp.stack([env._obs(jnp.int32(p), jnp.int32(0)) for p in range(CHAIN)])
     np.testing.assert_array_equal(jax.jit(policy)(obs), learner.greedy(params, obs))
     assert int(policy(obs[0])) == 1, "the learned policy moves right"
+
+
+def test_export_policy_copies_what_loads_it_and_never_overwrites(chain_run, tmp_path):
+    run_dir, _ = chain_run
+    before = sorted(p.relative_to(run_dir) for p in run_dir.rglob("*"))
+    dest = export_policy(run_dir, tmp_path / "shipped", figures={"success_rate": 1.0})
+    assert sorted(p.name for p in dest.iterdir()) == [
+        "config.json",
+        "env.json",
+        "eval.json",
+        "stage0-front",
+    ]
+    assert [p.name for p in (dest / "stage0-front").iterdir()] == ["best"]
+    shipped = sorted(p.relative_to(dest) for p in dest.rglob("*"))
+    original, copy = load_policy(run_dir), load_policy(dest)
+    assert sorted(p.relative_to(dest) for p in dest.rglob("*")) == shipped, "loading wrote nothing"
+    for a, b in zip(jax.tree.leaves(original.params), jax.tree.leaves(copy.params), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert json.loads((dest / "eval.json").read_text()) == {"success_rate": 1.0}
+    assert not (dest / "stage0-front" / "latest").exists(), "loading opened best read-only"
+    with pytest.raises(FileExistsError, match="shipped: exists"):
+        export_policy(run_dir, dest)
+    assert sorted(p.relative_to(run_dir) for p in run_dir.rglob("*")) == before
 
 
 def test_same_seed_same_metrics_other_seed_differs(chain_run, tmp_path):

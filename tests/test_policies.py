@@ -1,0 +1,37 @@
+"""The policies shipped in ``bipedrl/policies`` load by name and do what docs/results.md says."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import bipedrl
+from bipedrl import cli
+from bipedrl.policy import POLICIES_DIR
+
+SHIPPED = sorted(
+    f"{p.parent.parent.name}/{p.parent.name}" for p in POLICIES_DIR.glob("*/*/config.json")
+)
+
+
+def test_both_robots_ship_a_front_policy():
+    assert {"biped4/front", "biped6/front"} <= set(SHIPPED)
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_policy_loads_by_name_and_matches_its_robot(name):
+    robot, task = name.split("/")
+    policy = bipedrl.load_policy(name, env=bipedrl.make_env(robot, task))
+    assert policy.task == task and policy.config.env.robot == robot
+    figures = json.loads((POLICIES_DIR / name / "eval.json").read_text())
+    assert figures["eval_cpu"]["episodes"] == 100
+
+
+def test_shipped_biped4_front_reaches_its_goal_on_the_cpu(capsys):
+    capsys.readouterr()
+    assert cli.main(["eval", "biped4/front", "--episodes", "16", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["episodes"] == 16 and out["task"] == "front"
+    assert out["success_rate"] > 0, "at least one of 16 episodes reaches the goal"
+    assert out["mean_steps_to_goal"] > 0
