@@ -315,28 +315,31 @@ def _paper() -> TrainConfig:
 
 
 def _gpu() -> TrainConfig:
-    # To be tuned on a GPU: every value below that differs from the paper's (batch, learning
-    # rate, updates per step, target period, n-step, clipping, decay, buffer, chunk, budgets).
+    # From the H100 runs of 2026-12-15 (docs/training.md): a vector step costs about the same
+    # time from 10 to 16,384 robots, so 16,384 robots doubled the env throughput of 4,096, and
+    # an evaluation of 100 episodes costs what 10 did. Batch, learning rate, n-step, target
+    # period, clipping and ε decay are the values of the runs that learned `front`, with the
+    # batch doubled to keep one sampled transition per collected one.
     return TrainConfig(
         dqn=DQNConfig(
             learning_rate=3e-4,
-            batch_size=4096,
+            batch_size=8192,
             updates_per_step=2,
             target_update="hard",
             target_period=500,
             n_step=3,
             max_grad_norm=10.0,
-            epsilon_decay_steps=20_000_000,
+            epsilon_decay_steps=10_000_000,
             random_steps=50_000,
         ),
-        replay=ReplayConfig(capacity=4_194_304),  # 1024 vector steps of 4096 environments
+        replay=ReplayConfig(capacity=16_777_216),  # 1024 vector steps of 16,384 robots, 3.4 GB
         loop=LoopConfig(
-            num_envs=4096,
-            chunk_steps=256,  # 1,048,576 transitions per chunk
-            eval_every=1_048_576,
-            eval_episodes=10,
+            num_envs=16_384,
+            chunk_steps=256,  # 4,194,304 transitions per chunk
+            eval_every=8_388_608,  # every second chunk
+            eval_episodes=100,
         ),
-        stages=paper_curriculum(front_steps=100_000_000, three_steps=200_000_000),
+        stages=paper_curriculum(front_steps=200_000_000, three_steps=400_000_000),
     )
 
 

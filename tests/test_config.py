@@ -116,7 +116,8 @@ def test_presets_fit_their_buffers_and_chunks():
     assert quick.loop.num_envs == 16 and quick.loop.eval_episodes == 2
     assert quick.replay.rows(quick.loop.num_envs) == 2000
     gpu = config.preset("gpu")
-    assert gpu.loop.num_envs == 4096
+    assert gpu.loop.num_envs == 16_384 and gpu.loop.eval_episodes == 100
+    assert gpu.replay.rows(gpu.loop.num_envs) == 1024
     assert gpu.loop.eval_every % gpu.loop.chunk_transitions() == 0
 
 
