@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
 from collections.abc import Sequence
 
@@ -31,7 +29,7 @@ import jax
 import numpy as np
 
 from bipedrl import config, distributed, dqn, replay, training
-from bipedrl.bench import bench_mjx
+from bipedrl.bench import bench_mjx, machine, write_json
 from bipedrl.gym import BipedGymEnv
 
 
@@ -187,16 +185,7 @@ def run(args: argparse.Namespace) -> dict:
                 rows[-1]["train_env_steps_per_s"] / rows[-1]["env_only_steps_per_s"]
             )
             print(json.dumps(rows[-1]), flush=True)
-    result = {
-        "device": f"{jax.devices()[0].platform}:{getattr(jax.devices()[0], 'device_kind', '')}",
-        "devices": jax.device_count(),
-        "host": platform.processor() or platform.machine(),
-        "cpu_count": os.cpu_count(),
-        "date": time.strftime("%Y-%m-%d"),
-        "jax": jax.__version__,
-        "train": rows,
-        "host_dqn": host,
-    }
+    result = {**machine(), "train": rows, "host_dqn": host}
     print(
         f"\n{'robot':8} {'envs':>7} {'train st/s':>12} {'upd/s':>9} {'env-only st/s':>14} "
         f"{'overhead':>9} {'x host':>9} {'jit s':>6} {'peak MB':>8} {'B/trans':>7}"
@@ -217,9 +206,7 @@ def run(args: argparse.Namespace) -> dict:
             f"{h['robot']:8} host-side DQN loop: {h['host_env_steps_per_s']:,.0f} env steps/s, "
             f"{h['host_updates_per_s']:,.1f} updates/s"
         )
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(result, f, indent=1)
+    write_json(args.out, result)
     return result
 
 

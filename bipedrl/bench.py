@@ -36,9 +36,25 @@ from bipedrl._mjx import mjx
 from bipedrl.env import make_env
 
 
-def _device() -> str:
+def machine() -> dict:
+    """What a benchmark ran on: device, device count, host CPU, date, versions."""
     d = jax.devices()[0]
-    return f"{d.platform}:{getattr(d, 'device_kind', '')}"
+    return {
+        "device": f"{d.platform}:{getattr(d, 'device_kind', '')}",
+        "devices": jax.device_count(),
+        "host": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "date": time.strftime("%Y-%m-%d"),
+        "jax": jax.__version__,
+        "mujoco": mujoco.__version__,
+    }
+
+
+def write_json(path: str | None, result: dict) -> None:
+    """Write a benchmark's results as JSON where a path is given."""
+    if path:
+        with open(path, "w") as f:
+            json.dump(result, f, indent=1)
 
 
 def _timed(fn, *args, repeats: int):
@@ -180,16 +196,7 @@ def run(args: argparse.Namespace) -> dict:
                 print(f"{robot} n={n}: {type(e).__name__}: {str(e)[:200]}")
                 break
             print(json.dumps(rows[-1]), flush=True)
-    result = {
-        "device": _device(),
-        "host": platform.processor() or platform.machine(),
-        "cpu_count": os.cpu_count(),
-        "date": time.strftime("%Y-%m-%d"),
-        "jax": jax.__version__,
-        "mujoco": mujoco.__version__,
-        "mjx": rows,
-        "c": base,
-    }
+    result = {**machine(), "mjx": rows, "c": base}
     print(
         f"\n{'robot':8} {'envs':>7} {'env ctrl/s':>12} {'phys ctrl/s':>12} {'x rollout':>10} "
         f"{'env jit s':>9}"
@@ -207,9 +214,7 @@ def run(args: argparse.Namespace) -> dict:
             f"{c['robot']:8} C single thread {c['c_single_control_steps_per_s']:,.0f} ctrl/s; "
             f"rollout x{c['c_rollout_threads']} {c['c_rollout_control_steps_per_s']:,.0f} ctrl/s"
         )
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(result, f, indent=1)
+    write_json(args.out, result)
     return result
 
 
