@@ -28,7 +28,8 @@ import numpy as np
 from bipedrl import config, dqn, training
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> dict:
+    """Time the chunk and print (and return) the figures."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--label", default="")
     p.add_argument("--robot", default="biped4")
@@ -36,7 +37,7 @@ def main() -> None:
     p.add_argument("--chunk-steps", type=int, default=32)
     p.add_argument("--batch", type=int, default=256)
     p.add_argument("--chunks", type=int, default=6)
-    args = p.parse_args()
+    args = p.parse_args(argv)
     cfg = config.with_overrides(
         config.preset("gpu"),
         [
@@ -72,20 +73,18 @@ def main() -> None:
         jax.block_until_ready(state)
         times.append(time.perf_counter() - t)
     assert float(m["updated"]) == args.chunk_steps
-    print(
-        json.dumps(
-            {
-                "label": args.label,
-                "sharded_chunk": sharded,
-                "device": str(jax.devices()[0]),
-                "envs": args.envs,
-                "chunk_steps": args.chunk_steps,
-                "first_chunk_s": compile_s,
-                "best_chunk_s": min(times),
-                "median_chunk_s": statistics.median(times),
-            }
-        )
-    )
+    result = {
+        "label": args.label,
+        "sharded_chunk": sharded,
+        "device": str(jax.devices()[0]),
+        "envs": args.envs,
+        "chunk_steps": args.chunk_steps,
+        "first_chunk_s": compile_s,
+        "best_chunk_s": min(times),
+        "median_chunk_s": statistics.median(times),
+    }
+    print(json.dumps(result))
+    return result
 
 
 if __name__ == "__main__":

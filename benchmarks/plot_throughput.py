@@ -15,11 +15,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    """Read the JSON and write the plot."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("bench_json")
     p.add_argument("out")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     with open(args.bench_json) as f:
         result = json.load(f)
     fig, ax = plt.subplots(figsize=(7, 4.5))

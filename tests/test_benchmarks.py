@@ -26,3 +26,18 @@ def test_train_throughput_quick_measures_the_loop_and_the_host_baseline(tmp_path
     assert row["env_only_steps_per_s"] > 0 and row["chunk_compile_s"] > 0
     assert row["replay_bytes_per_transition"] == 202, "96 int8 flags twice, action, reward, flags"
     assert host["host_env_steps_per_s"] > 0 and host["host_updates_per_s"] > 0
+
+
+def test_chunk_speed_times_the_sharded_chunk():
+    out = _script("chunk_speed").main(
+        ["--envs", "4", "--chunk-steps", "4", "--batch", "16", "--chunks", "2"]
+    )
+    assert out["sharded_chunk"] is True
+    assert 0 < out["best_chunk_s"] <= out["median_chunk_s"]
+
+
+def test_plot_throughput_draws_the_committed_h100_figures(tmp_path):
+    out = tmp_path / "env.png"
+    data = ROOT / "docs" / "data" / "2026-12-15-h100" / "bench_env.json"
+    _script("plot_throughput").main([str(data), str(out)])
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
