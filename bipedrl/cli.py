@@ -24,6 +24,20 @@ if TYPE_CHECKING:
 EPILOG = "Exit codes: 0 ok, 2 bad input, 3 non-finite training, 130 interrupted (Ctrl-C, SIGTERM)."
 
 
+def _policy_arguments(
+    p: argparse.ArgumentParser, tasks: Sequence[str], episodes: int, seed_help: str
+) -> None:
+    """The options of the commands that run a policy (``eval``, ``render``)."""
+    p.add_argument("policy", help="run directory, or a shipped policy such as biped4/front")
+    p.add_argument("--task", choices=tasks, help="task (default: the policy's own)")
+    p.add_argument("--goals", help='custom goals "x,y,heading_deg;..." (metres, degrees)')
+    p.add_argument(
+        "--episodes", type=int, default=episodes, help="episodes per goal (default: %(default)s)"
+    )
+    p.add_argument("--stage", type=int, help="which stage's best (default: the last)")
+    p.add_argument("--seed", type=int, default=0, help=f"{seed_help} (default: %(default)s)")
+
+
 def _parser() -> argparse.ArgumentParser:
     from bipedrl.env_config import TASK_NAMES
     from bipedrl.robots import ROBOTS
@@ -95,14 +109,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Run greedy episodes of a policy and print the paper's evaluation figures.",
         epilog=EPILOG,
     )
-    e.add_argument("policy", help="run directory, or a shipped policy such as biped4/front")
-    e.add_argument("--task", choices=TASK_NAMES, help="task (default: the policy's own)")
-    e.add_argument("--goals", help='custom goals "x,y,heading_deg;..." (metres, degrees)')
-    e.add_argument(
-        "--episodes", type=int, default=10, help="episodes per goal (default: %(default)s)"
-    )
-    e.add_argument("--stage", type=int, help="which stage's best (default: the last)")
-    e.add_argument("--seed", type=int, default=0, help="evaluation seed (default: %(default)s)")
+    _policy_arguments(e, TASK_NAMES, episodes=10, seed_help="evaluation seed")
     e.add_argument("--json", action="store_true", help="print the figures as JSON on stdout")
 
     r = sub.add_parser(
@@ -113,14 +120,7 @@ def _parser() -> argparse.ArgumentParser:
         "MP4 or GIF. OpenGL: MUJOCO_GL if set, else EGL, else OSMesa.",
         epilog=EPILOG,
     )
-    r.add_argument("policy", help="run directory, or a shipped policy such as biped4/front")
-    r.add_argument("--task", choices=TASK_NAMES, help="task (default: the policy's own)")
-    r.add_argument("--goals", help='custom goals "x,y,heading_deg;..." (metres, degrees)')
-    r.add_argument(
-        "--episodes", type=int, default=1, help="episodes per goal (default: %(default)s)"
-    )
-    r.add_argument("--stage", type=int, help="which stage's best (default: the last)")
-    r.add_argument("--seed", type=int, default=0, help="reset-noise seed (default: %(default)s)")
+    _policy_arguments(r, TASK_NAMES, episodes=1, seed_help="reset-noise seed")
     r.add_argument(
         "--max-steps", type=int, help="cut each episode after this many actions (default: none)"
     )
