@@ -59,7 +59,11 @@ def main(argv: list[str] | None = None) -> dict:
     extra = {"axis_name": "data"} if sharded else {}
     learner = dqn.make_learner(cfg.dqn, env.num_actions, env.motors, **extra)
     chunk = training.make_chunk(env, learner, cfg, stage, False)
-    state = training.init_state(env, None, learner, cfg, jax.random.PRNGKey(0))
+    key = jax.random.PRNGKey(0)
+    if sharded:
+        state = training.init_state(env, learner, cfg, key)
+    else:  # the trainer before the mesh also took an optional starting learner state
+        state = training.init_state(env, None, learner, cfg, key)
     teacher = np.zeros((), np.float32)
     t = time.perf_counter()
     state, m = chunk.run(state, teacher)

@@ -61,7 +61,7 @@ def bench_train(robot: str, num_envs: int, chunks: int, quick: bool) -> dict:
     mesh = distributed.make_mesh()
     learner = dqn.make_learner(cfg.dqn, env.num_actions, env.motors, axis_name=distributed.AXIS)
     chunk = training.make_chunk(env, learner, cfg, stage, False, mesh)
-    state = training.init_state(env, None, learner, cfg, jax.random.PRNGKey(0), mesh)
+    state = training.init_state(env, learner, cfg, jax.random.PRNGKey(0), mesh)
     teacher = np.zeros((), np.float32)
     t = time.perf_counter()
     compiled = chunk.run.lower(state, teacher).compile()

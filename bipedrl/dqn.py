@@ -135,6 +135,7 @@ class Learner(NamedTuple):
             probability ``epsilon`` a uniformly random joint action.
         greedy: ``(params, obs (B, D)) -> (B,) int32``.
         q_values: ``(params, obs (B, D)) -> (B, num_actions)`` joint-action values.
+        axis_name: the mapped axis ``update`` averages its gradients over, or ``None``.
     """
 
     init: Callable[[jax.Array, jax.Array], DQNState]
@@ -142,6 +143,7 @@ class Learner(NamedTuple):
     act: Callable[[Params, jax.Array, jax.Array, jax.Array | float], jax.Array]
     greedy: Callable[[Params, jax.Array], jax.Array]
     q_values: Callable[[Params, jax.Array], jax.Array]
+    axis_name: str | None = None
 
 
 def make_learner(
@@ -256,4 +258,6 @@ def make_learner(
     def q_values(params: Params, obs: jax.Array) -> jax.Array:
         return networks.action_values(apply(params, obs), cfg.head)
 
-    return Learner(init=init, update=update, act=act, greedy=greedy, q_values=q_values)
+    return Learner(
+        init=init, update=update, act=act, greedy=greedy, q_values=q_values, axis_name=axis_name
+    )

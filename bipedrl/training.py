@@ -149,6 +149,11 @@ def make_chunk(
     Returns:
         A :class:`Chunk` whose ``run(state, teacher_params)`` donates ``state``.
     """
+    if learner.axis_name != distributed.AXIS:
+        raise ValueError(
+            f"make_chunk needs a learner built with axis_name={distributed.AXIS!r} (got "
+            f"{learner.axis_name!r}): without it the devices' gradients are not averaged"
+        )
     mesh = mesh if mesh is not None else distributed.make_mesh()
     devices = mesh.size
     distributed.check_divisible(cfg.loop.num_envs, cfg.dqn.batch_size, devices)
@@ -270,8 +275,7 @@ def make_chunk(
 
 def init_state(
     env: Env,
-    learner: dqn.DQNState | None,
-    learner_fns: dqn.Learner,
+    learner: dqn.Learner,
     cfg: TrainConfig,
     key: jax.Array,
     mesh: Mesh | None = None,
@@ -279,8 +283,7 @@ def init_state(
     """A fresh :class:`TrainState` laid out over ``mesh`` (:func:`state_shardings`; default
     every device).
 
-    ``learner`` replaces the freshly initialised learner. Every process of a multi-process
-    run computes the same state from the same ``key``.
+    Every process of a multi-process run computes the same state from the same ``key``.
     """
     n = cfg.loop.num_envs
 
@@ -299,7 +302,7 @@ def init_state(
         return TrainState(
             env_state=env_state,
             buffer=replay.init(example, cfg.replay.rows(n), n),
-            learner=learner_fns.init(k_net, env_state.obs[:1]) if learner is None else learner,
+            learner=learner.init(k_net, env_state.obs[:1]),
             key=k_run,
             transitions=jnp.int32(0),
             episodes=jnp.int32(0),
@@ -465,7 +468,7 @@ def _train_stage(
     done_marker = path / "done.json"
     try:
         k_init, k_eval = jax.random.split(key)
-        state = init_state(env, None, learner, cfg, k_init, mesh)
+        state = init_state(env, learner, cfg, k_init, mesh)
         if done_marker.is_file():
             params, best = ckpt.restore_best(state.learner.params.online)
             return StageResult(index, stage.task, path, best), params
@@ -489,9 +492,10 @@ def _train_stage(
             while transitions < stage.total_steps:
                 t_chunk = time.perf_counter()
                 state, m = chunk.run(state, teacher_arg)
-                m = distributed.to_host(m)
-                transitions = int(distributed.to_host(state.transitions))
-                episodes = int(distributed.to_host(state.episodes))
+                m, transitions, episodes = distributed.to_host(
+                    (m, state.transitions, state.episodes)
+                )
+                transitions, episodes = int(transitions), int(episodes)
                 now = time.perf_counter()
                 _check_finite(m, state, ckpt)
                 row = {"train/" + k: float(v) for k, v in m.items()}

@@ -39,7 +39,7 @@ FOUR_DEVICES = COMMON + textwrap.dedent(
     mesh = distributed.make_mesh()
     learner = dqn.make_learner(cfg.dqn, env.num_actions, 0, axis_name=distributed.AXIS)
     chunk = training.make_chunk(env, learner, cfg, cfg.stage_plan()[0], False, mesh)
-    state = training.init_state(env, None, learner, cfg, jax.random.PRNGKey(0), mesh)
+    state = training.init_state(env, learner, cfg, jax.random.PRNGKey(0), mesh)
     state, _ = chunk.run(state, np.zeros((), np.float32))
     shards = lambda x: sorted({tuple(s.data.shape) for s in x.addressable_shards})
     out = {

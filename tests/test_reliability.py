@@ -114,7 +114,7 @@ def test_nonfinite_transitions_never_reach_the_buffer_and_training_goes_on():
     env = FaultyChainEnv(CHAIN)
     learner = dqn.make_learner(cfg.dqn, env.num_actions, 0, axis_name=distributed.AXIS)
     chunk = training.make_chunk(env, learner, cfg, cfg.stage_plan()[0], teacher=False)
-    state = training.init_state(env, None, learner, cfg, jax.random.PRNGKey(0))
+    state = training.init_state(env, learner, cfg, jax.random.PRNGKey(0))
     faults = 0.0
     for _ in range(6):
         state, m = chunk.run(state, jnp.zeros(()))
@@ -402,7 +402,7 @@ def test_host_and_device_memory_stay_flat_over_many_chunks():
     env = ChainEnv(CHAIN)
     learner = dqn.make_learner(cfg.dqn, env.num_actions, 0, axis_name=distributed.AXIS)
     chunk = training.make_chunk(env, learner, cfg, cfg.stage_plan()[0], teacher=False)
-    state = training.init_state(env, None, learner, cfg, jax.random.PRNGKey(0))
+    state = training.init_state(env, learner, cfg, jax.random.PRNGKey(0))
 
     def run(n: int):
         nonlocal state

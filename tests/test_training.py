@@ -136,13 +136,21 @@ def test_same_seed_same_metrics_other_seed_differs(chain_run, tmp_path):
     assert other[0].best is not None
 
 
+def test_the_chunk_refuses_a_learner_that_would_not_average_gradients():
+    cfg = _cfg()
+    env = ChainEnv(CHAIN)
+    plain = dqn.make_learner(cfg.dqn, env.num_actions, 0)
+    with pytest.raises(ValueError, match="axis_name='data'.*not averaged"):
+        training.make_chunk(env, plain, cfg, cfg.stage_plan()[0], teacher=False)
+
+
 def test_the_chunk_is_traced_once():
     cfg = _cfg()
     env = ChainEnv(CHAIN)
     learner = dqn.make_learner(cfg.dqn, env.num_actions, 0, axis_name=distributed.AXIS)
     stage = cfg.stage_plan()[0]
     chunk = training.make_chunk(env, learner, cfg, stage, teacher=False)
-    state = training.init_state(env, None, learner, cfg, jax.random.PRNGKey(0))
+    state = training.init_state(env, learner, cfg, jax.random.PRNGKey(0))
     for _ in range(6):
         state, m = chunk.run(state, jnp.zeros(()))
     assert chunk.traces() == 1
@@ -202,7 +210,7 @@ def test_checkpoint_round_trip_gives_identical_pytrees(tmp_path):
     cfg = _cfg()
     env = ChainEnv(CHAIN)
     learner = dqn.make_learner(cfg.dqn, env.num_actions, 0, axis_name=distributed.AXIS)
-    state = training.init_state(env, None, learner, cfg, jax.random.PRNGKey(3))
+    state = training.init_state(env, learner, cfg, jax.random.PRNGKey(3))
     ckpt = checkpoint.StageCheckpoints(tmp_path / "s")
     saved = training._resumable(state)
     ckpt.save_latest(7, saved, {"evals": 1, "best_score": 0.5})
