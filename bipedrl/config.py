@@ -49,6 +49,10 @@ class DQNConfig:
         huber_delta: where the Huber loss turns linear.
         max_grad_norm: clip gradients to this global norm; 0 turns clipping off.
         n_step: steps per return; each sampled return stops at the end of an episode.
+        absorbing_terminal: a terminal step's reward repeats forever after it, so its
+            return is ``r / (1 - gamma)``: the goal's +1 is then worth more than any stream
+            of shaped rewards below 1, and a fall's -1 costs as much as the best stream gains
+            (``docs/reward.md``). Off, a terminal step pays its reward once.
         target_update: ``hard`` (copy every ``target_period`` updates) or ``polyak``
             (``target += tau * (online - target)`` after every update).
         target_period: gradient updates between hard copies.
@@ -73,6 +77,7 @@ class DQNConfig:
     huber_delta: float = 1.0
     max_grad_norm: float = 0.0
     n_step: int = 1
+    absorbing_terminal: bool = False
     target_update: str = "hard"
     target_period: int = 1000
     tau: float = 0.005
@@ -98,6 +103,7 @@ class DQNConfig:
         _validate.number("dqn.huber_delta", self.huber_delta, low=0.0, low_open=True)
         _validate.number("dqn.max_grad_norm", self.max_grad_norm, low=0.0)
         _validate.number("dqn.n_step", self.n_step, low=1, integer=True)
+        _flag("dqn.absorbing_terminal", self.absorbing_terminal)
         _validate.choice("dqn.target_update", self.target_update, TARGET_UPDATES)
         _validate.number("dqn.target_period", self.target_period, low=1, integer=True)
         _validate.number("dqn.tau", self.tau, low=0.0, high=1.0, low_open=True)

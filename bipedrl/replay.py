@@ -123,7 +123,14 @@ def bytes_per_transition(state: ReplayState) -> int:
     return sum(math.prod(x.shape[2:]) * x.dtype.itemsize for x in jax.tree.leaves(state.data))
 
 
-def sample(state: ReplayState, key: jax.Array, batch_size: int, n_step: int, gamma: float) -> Batch:
+def sample(
+    state: ReplayState,
+    key: jax.Array,
+    batch_size: int,
+    n_step: int,
+    gamma: float,
+    absorbing: bool = False,
+) -> Batch:
     """Sample n-step transitions uniformly over (start row, environment).
 
     A start row is eligible when its window of ``n_step`` rows lies among the filled rows
@@ -136,12 +143,17 @@ def sample(state: ReplayState, key: jax.Array, batch_size: int, n_step: int, gam
     ``discount = gamma**k * (1 - terminal_{k-1})``, so a timeout (done, not terminal)
     bootstraps from its ``next_obs`` and a terminal step does not.
 
+    With ``absorbing``, a terminal step leads to an absorbing state that pays the terminal
+    reward ``r_T`` at every later step: a window ending in it adds
+    ``gamma**k * r_T / (1 - gamma)`` to its return (its discount stays 0).
+
     Args:
         state: the buffer; its shapes give ``rows`` and ``num_envs``.
         key: PRNG key.
         batch_size: ``B``, samples drawn with replacement (static).
         n_step: steps per window, ``>= 1`` (static).
-        gamma: discount per step.
+        gamma: discount per step, ``< 1`` with ``absorbing``.
+        absorbing: repeat each terminal reward forever after its step (static).
 
     Returns:
         A :class:`Batch` of ``B`` transitions.
@@ -168,10 +180,15 @@ def sample(state: ReplayState, key: jax.Array, batch_size: int, n_step: int, gam
     last_terminal = jnp.take_along_axis(terminal, last[:, None], axis=1)[:, 0]
     discount = jnp.asarray(gamma, jnp.float32) ** steps * (1.0 - last_terminal)
     last_row = jnp.take_along_axis(window, last[:, None], axis=1)[:, 0]
+    ret = (included * powers * reward).sum(axis=1)
+    if absorbing:
+        last_reward = jnp.take_along_axis(reward, last[:, None], axis=1)[:, 0]
+        g = jnp.asarray(gamma, jnp.float32)
+        ret = ret + last_terminal * g**steps * last_reward / (1.0 - g)
     return Batch(
         obs=state.data.obs[first, env],
         action=state.data.action[first, env],
-        reward=(included * powers * reward).sum(axis=1),
+        reward=ret,
         discount=discount.astype(jnp.float32),
         next_obs=state.data.next_obs[last_row, env],
     )

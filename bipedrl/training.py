@@ -167,7 +167,7 @@ def make_chunk(
 
     def updates(learner_state: dqn.DQNState, buffer: replay.ReplayState, key: jax.Array):
         def one(ls: dqn.DQNState, k: jax.Array):
-            batch = replay.sample(buffer, k, local_batch, d.n_step, d.gamma)
+            batch = replay.sample(buffer, k, local_batch, d.n_step, d.gamma, d.absorbing_terminal)
             return learner.update(ls, batch)
 
         ls, m = jax.lax.scan(one, learner_state, jax.random.split(key, d.updates_per_step))

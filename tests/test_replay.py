@@ -40,9 +40,9 @@ def _step(t: int, num_envs: int, done: np.ndarray, terminal: np.ndarray) -> repl
     )
 
 
-@functools.partial(jax.jit, static_argnames=("batch_size", "n_step"))
-def _sample(state, key, batch_size, n_step, gamma):
-    return replay.sample(state, key, batch_size, n_step, gamma)
+@functools.partial(jax.jit, static_argnames=("batch_size", "n_step", "absorbing"))
+def _sample(state, key, batch_size, n_step, gamma, absorbing=False):
+    return replay.sample(state, key, batch_size, n_step, gamma, absorbing)
 
 
 _add = jax.jit(replay.add)
@@ -63,8 +63,11 @@ def _fill(rows: int, num_envs: int, steps: int, seed: int = 0):
     return state, history
 
 
-def _reference(history, t0: int, env: int, n_step: int, gamma: float):
-    """n-step reward, discount and next_obs of the window starting at vector step ``t0``."""
+def _reference(history, t0: int, env: int, n_step: int, gamma: float, absorbing: bool = False):
+    """n-step reward, discount and next_obs of the window starting at vector step ``t0``.
+
+    With ``absorbing``, a terminal step's reward is paid again at every later step, forever.
+    """
     total, k = 0.0, 0
     for j in range(n_step):
         step = history[t0 + j]
@@ -73,6 +76,8 @@ def _reference(history, t0: int, env: int, n_step: int, gamma: float):
         if step.done[env]:
             break
     last = history[t0 + k - 1]
+    if absorbing and last.terminal[env]:
+        total += sum(gamma ** (k + i) * float(last.reward[env]) for i in range(2000))
     discount = gamma**k * (1.0 - float(last.terminal[env]))
     return total, discount, last.next_obs[env]
 
@@ -123,6 +128,27 @@ def test_n_step_reward_and_discount_match_reference(n_step):
         assert np.any(np.asarray(batch.discount) == 0.0)
         # A timeout inside the window bootstraps with a larger discount than a full window.
         assert np.any(np.asarray(batch.discount) > gamma**n_step + 1e-6)
+
+
+@pytest.mark.parametrize("n_step", [1, 3])
+def test_absorbing_terminal_repeats_its_reward_forever_and_timeouts_still_bootstrap(n_step):
+    steps, gamma = 2 * ROWS, 0.9
+    state, history = _fill(ROWS, ENVS, steps, seed=10 + n_step)
+    batch = _sample(state, jax.random.key(n_step), 256, n_step, gamma, absorbing=True)
+    plain = _sample(state, jax.random.key(n_step), 256, n_step, gamma)
+    starts = [divmod(int(ident), ENVS) for ident in np.asarray(batch.action)]
+    ref = [_reference(history, t0, env, n_step, gamma, absorbing=True) for t0, env in starts]
+    np.testing.assert_allclose(batch.reward, [r for r, _, _ in ref], rtol=1e-4)
+    np.testing.assert_allclose(batch.discount, [d for _, d, _ in ref], rtol=1e-5)
+    # Only windows that end in a terminal change, and some do.
+    ends_terminal = np.asarray(batch.discount) == 0.0
+    assert ends_terminal.any() and (~ends_terminal).any()
+    np.testing.assert_array_equal(
+        np.asarray(batch.reward)[~ends_terminal], np.asarray(plain.reward)[~ends_terminal]
+    )
+    assert not np.allclose(
+        np.asarray(batch.reward)[ends_terminal], np.asarray(plain.reward)[ends_terminal]
+    )
 
 
 def test_timeout_bootstraps_and_terminal_does_not():

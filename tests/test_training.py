@@ -3,6 +3,7 @@ deterministic per seed, checkpoints the best only when better, resumes, and refu
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import jax
@@ -134,6 +135,26 @@ def test_same_seed_same_metrics_other_seed_differs(chain_run, tmp_path):
     assert a != b
     assert again[0].best == chain_run[1][0].best
     assert other[0].best is not None
+
+
+@pytest.mark.parametrize("absorbing", [False, True])
+def test_absorbing_terminal_stops_a_paying_step_reward_from_beating_the_goal(tmp_path, absorbing):
+    """The paper's trap in miniature: every step pays +0.5, the goal +1 once. Paid once, the
+    goal is worth less than loitering until the timeout, so the learner avoids it; repeated
+    forever (absorbing), reaching it is the best there is."""
+    cfg = _cfg(total=6000)
+    cfg = dataclasses.replace(
+        cfg, dqn=dataclasses.replace(cfg.dqn, gamma=0.95, absorbing_terminal=absorbing)
+    )
+    env = ChainEnv(CHAIN, step_reward=0.5)
+    results = training.train(cfg, tmp_path / "run", env=env, progress=False)
+    last = _evals(tmp_path / "run")[-1]
+    if absorbing:
+        assert last["eval/success_rate"] == 1.0
+        assert last["eval/mean_steps_to_goal"] == CHAIN - 1
+    else:
+        assert results[0].best["eval/success_rate"] < 1.0
+        assert last["eval/success_rate"] == 0.0
 
 
 def test_the_chunk_refuses_a_learner_that_would_not_average_gradients():

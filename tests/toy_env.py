@@ -1,7 +1,7 @@
 """A chain MDP written as a Brax environment, for testing the learner on a problem it was not
 written for: ``length`` cells, start in cell 0, action 1 moves right and 0 left; reaching the
-last cell ends the episode with +1, every other step costs 0.05, and ``episode_length`` steps
-end it by timeout."""
+last cell ends the episode with +1, every other step pays ``step_reward`` (a cost of 0.05 by
+default), and ``episode_length`` steps end it by timeout."""
 
 from __future__ import annotations
 
@@ -13,8 +13,15 @@ from brax.envs.base import Env, State
 class ChainEnv(Env):
     """The chain; ``num_actions`` actions, of which only 0 (left) and 1 (right) move."""
 
-    def __init__(self, length: int = 8, episode_length: int = 20, num_actions: int = 3):
+    def __init__(
+        self,
+        length: int = 8,
+        episode_length: int = 20,
+        num_actions: int = 3,
+        step_reward: float = -0.05,
+    ):
         self.length = length
+        self.step_reward = step_reward
         self.episode_length = episode_length
         self.num_actions = num_actions
 
@@ -48,7 +55,7 @@ class ChainEnv(Env):
         t = state.info["t"] + 1
         goal = pos == self.length - 1
         timeout = (t >= self.episode_length) & ~goal
-        reward = jnp.where(goal, 1.0, -0.05).astype(jnp.float32)
+        reward = jnp.where(goal, 1.0, self.step_reward).astype(jnp.float32)
         done = (goal | timeout).astype(jnp.float32)
         f = lambda b: b.astype(jnp.float32)  # noqa: E731
         return state.replace(
