@@ -4,6 +4,7 @@
 #
 #   benchmarks/train_parallel.sh OUT_DIR SECONDS EPISODES NAME "ARGS" [NAME "ARGS" ...]
 #
+# ARGS are shell words: quote an argument with spaces inside them, e.g. "--set 'stages=[...]'".
 # Each NAME gets OUT_DIR/NAME (the run directory), OUT_DIR/NAME.log (training progress) and
 # OUT_DIR/NAME.eval.json (`bipedrl eval --json` of its best parameters, EPISODES per goal).
 # Training stops with SIGINT after SECONDS (bipedrl saves `latest` and exits 130) unless its
@@ -19,8 +20,8 @@ while [ $# -ge 2 ]; do
   name=$1 args=$2
   shift 2
   names+=("$name")
-  # shellcheck disable=SC2086
-  (timeout -s INT "$seconds" python3 -m bipedrl train $args -o "$out/$name" --overwrite \
+  # ARGS is read as shell words (eval), so a quoted JSON override stays one argument.
+  (eval "timeout -s INT $seconds python3 -m bipedrl train $args -o '$out/$name' --overwrite" \
      >"$out/$name.log" 2>&1; echo "exit $?" >>"$out/$name.log") &
 done
 wait
