@@ -2,7 +2,8 @@
 # The benchmarks of issue 5 in one device call of under 10 minutes: environment throughput of
 # both robots from 1,024 to 65,536 robots against MuJoCo's C engine, then the training loop
 # at the gpu preset's 16,384 robots (and 4,096 for biped4) against the environment alone and a
-# host-side DQN loop. Writes JSON, tables and a plot under $1.
+# host-side DQN loop, then the physics settings' speed and stability (biped4, 4,096 robots,
+# three variants: about 10 s of compile each). Writes JSON, tables and a plot under $1.
 #
 #   bash benchmarks/gpu_bench.sh OUT
 set -u
@@ -16,3 +17,6 @@ timeout 150 python3 benchmarks/train_throughput.py --robots biped4 --envs 4096 1
   --out "$out/bench_train_biped4.json" 2>&1 | grep -v "^{" | tee "$out/bench_train_biped4.txt"
 timeout 100 python3 benchmarks/train_throughput.py --robots biped6 --envs 16384 \
   --out "$out/bench_train_biped6.json" 2>&1 | grep -v "^{" | tee "$out/bench_train_biped6.txt"
+timeout 60 python3 benchmarks/physics_settings.py --robots biped4 --envs 4096 --repeats 1 \
+  --no-random-speed --variants substeps=10 mjcf iterations=2 \
+  --out "$out/physics.json" 2>&1 | tee "$out/physics.txt"

@@ -34,6 +34,7 @@ from mujoco import rollout
 from bipedrl import robots
 from bipedrl._mjx import mjx
 from bipedrl.env import make_env
+from bipedrl.env_config import PhysicsOptions
 
 
 def machine() -> dict:
@@ -73,16 +74,39 @@ def _timed(fn, *args, repeats: int):
     return compile_s, best
 
 
-def bench_mjx(robot: str, n: int, actions: int, repeats: int) -> dict:
-    """Physics-only and full-environment control steps per second at ``n`` environments."""
-    env = make_env(robot, "front")
+def bench_mjx(
+    robot: str,
+    n: int,
+    actions: int,
+    repeats: int,
+    physics: PhysicsOptions | None = None,
+    full_env: bool = True,
+) -> dict:
+    """Physics-only and full-environment control steps per second at ``n`` environments.
+
+    Args:
+        robot: one of :data:`bipedrl.ROBOTS`.
+        n: environments stepped together (``vmap``).
+        actions: 0.1 s actions per timed run.
+        repeats: timed runs; the best is reported.
+        physics: substeps and solver iterations (:class:`PhysicsOptions`); ``None`` keeps
+            the MJCF's.
+        full_env: also time ``BipedEnv.step`` with the auto-reset (a second compile).
+
+    Returns:
+        A row: ``robot``, ``num_envs``, ``substeps``, ``timestep_s``, ``iterations``,
+        ``ls_iterations``, ``physics_compile_s``, ``physics_control_steps_per_s``,
+        ``physics_steps_per_s`` and, with ``full_env``, ``env_compile_s`` and
+        ``env_control_steps_per_s``.
+    """
+    env = make_env(robot, "front", physics=physics or PhysicsOptions())
     spec = env.spec
     mx = mjx.put_model(spec.model)
     keys = jax.random.split(jax.random.PRNGKey(0), n)
     state = jax.jit(jax.vmap(env.reset))(keys)
 
     @jax.jit
-    def physics(data, key):
+    def physics_only(data, key):
         def one_action(d, k):
             ctrl = jax.random.uniform(
                 k, (n, spec.motors), minval=spec.ctrl_low, maxval=spec.ctrl_high
@@ -112,23 +136,32 @@ def bench_mjx(robot: str, n: int, actions: int, repeats: int) -> dict:
         return jax.lax.scan(one, s, jax.random.split(key, actions))[0]
 
     key = jax.random.PRNGKey(1)
-    c_phys, t_phys = _timed(physics, state.pipeline_state, key, repeats=repeats)
-    c_full, t_full = _timed(full, state, key, repeats=repeats)
-    return {
+    c_phys, t_phys = _timed(physics_only, state.pipeline_state, key, repeats=repeats)
+    opt = spec.model.opt
+    row = {
         "robot": robot,
         "num_envs": n,
         "substeps": spec.substeps,
+        "timestep_s": float(opt.timestep),
+        "iterations": int(opt.iterations),
+        "ls_iterations": int(opt.ls_iterations),
         "physics_compile_s": c_phys,
         "physics_control_steps_per_s": n * actions / t_phys,
         "physics_steps_per_s": n * actions * spec.substeps / t_phys,
-        "env_compile_s": c_full,
-        "env_control_steps_per_s": n * actions / t_full,
     }
+    if full_env:
+        c_full, t_full = _timed(full, state, key, repeats=repeats)
+        row["env_compile_s"] = c_full
+        row["env_control_steps_per_s"] = n * actions / t_full
+    return row
 
 
-def bench_c(robot: str, actions: int, rollouts: int) -> dict:
-    """MuJoCo's C engine: one thread, and ``mujoco.rollout`` over every core."""
-    spec = robots.load(robot)
+def bench_c(robot: str, actions: int, rollouts: int, physics: PhysicsOptions | None = None) -> dict:
+    """MuJoCo's C engine: one thread, and ``mujoco.rollout`` over every core.
+
+    ``physics`` (substeps, solver iterations) defaults to the MJCF's, as in :func:`bench_mjx`.
+    """
+    spec = robots.load(robot, physics)
     m = spec.model
     rng = np.random.default_rng(0)
     targets = rng.uniform(spec.ctrl_low, spec.ctrl_high, size=(actions, spec.motors))

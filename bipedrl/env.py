@@ -1,12 +1,13 @@
 """``BipedEnv``: the paper's biped in MuJoCo MJX as a Brax environment with discrete actions.
 
 One action lasts 0.1 s: each motor's position target moves by -1/0/+1 action steps (clipped to
-its joint range), then the physics runs ``spec.substeps`` steps. ``reset`` and ``step`` are
-pure and work under ``jax.jit`` and ``jax.vmap``; the environment does not reset itself, so
-``State.obs`` after a final step is the true next observation (the trainer, or
-``brax.envs.training.wrap``, resets). ``State.info`` holds ``task`` (a :class:`TaskState`) and
-``truncation`` (1.0 when the episode ended by timeout alone), so a termination is
-``done and not truncation``, and ``torso_xy`` (the torso's ground position, metres).
+its joint range), then the physics runs ``spec.substeps`` steps (the MJCF's 5 of 0.02 s unless
+``EnvConfig.physics`` says otherwise). ``reset`` and ``step`` are pure and work under
+``jax.jit`` and ``jax.vmap``; the environment does not reset itself, so ``State.obs`` after a
+final step is the true next observation (the trainer, or ``brax.envs.training.wrap``, resets).
+``State.info`` holds ``task`` (a :class:`TaskState`) and ``truncation`` (1.0 when the episode
+ended by timeout alone), so a termination is ``done and not truncation``, and ``torso_xy``
+(the torso's ground position, metres).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from flax import struct
 
 from bipedrl import actions, encoding, rewards, robots
 from bipedrl._mjx import mjx
-from bipedrl.env_config import EnvConfig, RewardWeights
+from bipedrl.env_config import EnvConfig, PhysicsOptions, RewardWeights
 from bipedrl.tasks import make_task
 
 #: Torso tilt below which the robot counts as stable on the goal, degrees.
@@ -77,7 +78,7 @@ class BipedEnv(Env):
 
     def __init__(self, cfg: EnvConfig):
         self.cfg = cfg
-        self.spec = robots.load(cfg.robot)
+        self.spec = robots.load(cfg.robot, cfg.physics)
         self.task = make_task(cfg)
         self.motors = self.spec.motors
         self.num_actions = actions.num_actions(self.motors)
@@ -382,7 +383,8 @@ def make_env(robot: str = "biped4", task: str = "front", **overrides: Any) -> Bi
     Args:
         robot: one of :data:`bipedrl.ROBOTS`.
         task: one of :data:`bipedrl.TASKS` or ``custom``.
-        **overrides: any other :class:`EnvConfig` field; ``weights`` may be a dict.
+        **overrides: any other :class:`EnvConfig` field; ``weights`` and ``physics`` may be
+            dicts (e.g. ``physics={"substeps": 10}``).
 
     Raises:
         ValueError: an unknown robot, task or override key, or a value out of range.
@@ -392,6 +394,8 @@ def make_env(robot: str = "biped4", task: str = "front", **overrides: Any) -> Bi
         raise ValueError(f"unknown env override(s) {unknown}; allowed: {', '.join(_OVERRIDES)}")
     if isinstance(overrides.get("weights"), dict):
         overrides["weights"] = RewardWeights(**overrides["weights"])
+    if isinstance(overrides.get("physics"), dict):
+        overrides["physics"] = PhysicsOptions(**overrides["physics"])
     if "goals" in overrides:
         overrides["goals"] = tuple(tuple(float(v) for v in g) for g in overrides["goals"])
     return BipedEnv(EnvConfig(robot=robot, task=task, **overrides))

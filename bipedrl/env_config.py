@@ -1,4 +1,4 @@
-"""Frozen configuration of the biped environment: robot, task, observation and reward."""
+"""Frozen configuration of the biped environment: robot, task, observation, reward, physics."""
 
 from __future__ import annotations
 
@@ -61,6 +61,31 @@ class RewardWeights:
 
 
 @dataclasses.dataclass(frozen=True)
+class PhysicsOptions:
+    """Per-run physics settings that replace the robot's MJCF ``<option>`` values.
+
+    Every field's ``0`` keeps the MJCF's value (both shipped robots: ``timestep="0.02"``,
+    i.e. 5 substeps, ``iterations="4"``, ``ls_iterations="6"``). Applied by
+    :func:`bipedrl.robots.load`; the solver (Newton) and integrator (implicitfast) stay the
+    MJCF's. ``benchmarks/physics_settings.py`` measures their effect on speed and stability.
+
+    Attributes:
+        substeps: physics steps per 0.1 s action; the timestep becomes ``0.1 / substeps``
+            seconds. 0 keeps the MJCF's timestep.
+        iterations: most constraint-solver iterations per physics step. 0 keeps the MJCF's.
+        ls_iterations: most line-search iterations per solver iteration. 0 keeps the MJCF's.
+    """
+
+    substeps: int = 0
+    iterations: int = 0
+    ls_iterations: int = 0
+
+    def __post_init__(self) -> None:
+        for f in ("substeps", "iterations", "ls_iterations"):
+            _validate.number(f"env.physics.{f}", getattr(self, f), low=0, high=1000, integer=True)
+
+
+@dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """Everything that defines one environment.
 
@@ -79,6 +104,8 @@ class EnvConfig:
         reach_radius: the goal is reached within this distance, metres.
         heading_tolerance_deg: ... and, where the goal has a heading to hold, within this error.
         reset_noise: uniform noise on the standing joint angles at reset, radians.
+        physics: physics settings (substeps, solver iterations) replacing the MJCF's; the
+            defaults keep the MJCF's.
     """
 
     robot: str = "biped4"
@@ -92,6 +119,7 @@ class EnvConfig:
     reach_radius: float = 0.10
     heading_tolerance_deg: float = 15.0
     reset_noise: float = 0.02
+    physics: PhysicsOptions = dataclasses.field(default_factory=PhysicsOptions)
 
     def __post_init__(self) -> None:
         _validate.choice("env.robot", self.robot, ROBOTS)
@@ -100,6 +128,8 @@ class EnvConfig:
         _validate.choice("env.reward", self.reward, REWARDS)
         if not isinstance(self.weights, RewardWeights):
             raise ValueError(f"env.weights={self.weights!r} must be a RewardWeights")
+        if not isinstance(self.physics, PhysicsOptions):
+            raise ValueError(f"env.physics={self.physics!r} must be a PhysicsOptions")
         _validate.number("env.episode_length", self.episode_length, low=1, high=511, integer=True)
         _validate.number("env.goal_hold_steps", self.goal_hold_steps, low=1, high=31, integer=True)
         _validate.number("env.reach_radius", self.reach_radius, low=0.0, high=1.0, low_open=True)

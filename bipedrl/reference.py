@@ -17,12 +17,15 @@ counter-clockwise from world +x; the robot faces +x at the stand pose.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import mujoco
 import numpy as np
 
 from bipedrl import robots
+
+if TYPE_CHECKING:
+    from bipedrl.env_config import PhysicsOptions
 
 
 class Trajectory(NamedTuple):
@@ -89,7 +92,12 @@ def torso_tilt(xmat: np.ndarray) -> float:
     return float(np.arccos(np.clip(r[2, 2], -1.0, 1.0)))
 
 
-def rollout(robot: str, actions: np.ndarray, qpos0: np.ndarray | None = None) -> Trajectory:
+def rollout(
+    robot: str,
+    actions: np.ndarray,
+    qpos0: np.ndarray | None = None,
+    physics: PhysicsOptions | None = None,
+) -> Trajectory:
     """Run a sequence of joint actions on the C engine from the standing keyframe.
 
     Args:
@@ -97,11 +105,13 @@ def rollout(robot: str, actions: np.ndarray, qpos0: np.ndarray | None = None) ->
         actions: ``(T,)`` int array of joint-action indices in ``[0, 3**M)``.
         qpos0: optional ``(nq,)`` initial generalised positions replacing the keyframe's
             (e.g. the stand pose plus reset noise); targets still start at ``stand_ctrl``.
+        physics: the environment's :class:`bipedrl.env_config.PhysicsOptions` (substeps and
+            solver iterations); ``None`` keeps the MJCF's.
 
     Returns:
         The :class:`Trajectory`, one row per action, recorded after the action.
     """
-    spec = robots.load(robot)
+    spec = robots.load(robot, physics)
     model = spec.model
     actions = np.asarray(actions)
     if actions.ndim != 1 or not np.issubdtype(actions.dtype, np.integer):

@@ -16,11 +16,15 @@ from __future__ import annotations
 import dataclasses
 import functools
 import pathlib
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
 from bipedrl import _validate
+
+if TYPE_CHECKING:  # env_config imports this module, so the class is imported where it is used
+    from bipedrl.env_config import PhysicsOptions
 
 #: Seconds of simulated time per action (the paper's 0.1 s).
 ACTION_SECONDS = 0.1
@@ -76,7 +80,7 @@ class RobotSpec:
         model: the compiled ``mujoco.MjModel``.
         params: the robot's :class:`RobotParams`.
         motors: number of motors ``M``.
-        substeps: physics steps per 0.1 s action.
+        substeps: physics steps per 0.1 s action (``model.opt.timestep`` is 0.1 s / substeps).
         qpos_adr: ``(M,)`` qpos address of each motor's joint.
         dof_adr: ``(M,)`` dof address of each motor's joint.
         ctrl_low, ctrl_high: ``(M,)`` joint range, which clips each target.
@@ -110,11 +114,40 @@ def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str, xml: pathlib.Path
     return i
 
 
+def load(name: str, physics: PhysicsOptions | None = None) -> RobotSpec:
+    """Load robot ``name`` with ``physics`` applied, and resolve its names to ids.
+
+    Cached: one model per robot and distinct physics options per process (the default and
+    ``PhysicsOptions()`` share one).
+
+    Args:
+        name: one of :data:`ROBOTS`.
+        physics: a :class:`bipedrl.env_config.PhysicsOptions` whose non-zero fields replace the
+            MJCF's ``timestep`` (as ``0.1 s / substeps``), ``iterations`` and
+            ``ls_iterations``; ``None`` keeps the MJCF's.
+
+    Raises:
+        ValueError: an unknown robot, or ``physics`` not a ``PhysicsOptions``.
+    """
+    from bipedrl.env_config import PhysicsOptions
+
+    if physics is None:
+        physics = PhysicsOptions()
+    if not isinstance(physics, PhysicsOptions):
+        raise ValueError(f"physics={physics!r} must be a bipedrl.env_config.PhysicsOptions")
+    return _load(name, physics)
+
+
 @functools.cache
-def load(name: str) -> RobotSpec:
-    """Load robot ``name`` and resolve its names to ids (cached: one model per process)."""
+def _load(name: str, physics: PhysicsOptions) -> RobotSpec:
     xml = robot_xml(name)
     model = mujoco.MjModel.from_xml_path(str(xml))
+    if physics.substeps:
+        model.opt.timestep = ACTION_SECONDS / physics.substeps
+    if physics.iterations:
+        model.opt.iterations = physics.iterations
+    if physics.ls_iterations:
+        model.opt.ls_iterations = physics.ls_iterations
     torso = _id(model, mujoco.mjtObj.mjOBJ_BODY, "torso", xml)
     feet = np.array(
         [_id(model, mujoco.mjtObj.mjOBJ_SITE, s, xml) for s in ("right_foot", "left_foot")]

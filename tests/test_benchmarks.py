@@ -6,6 +6,8 @@ import importlib.util
 import json
 import pathlib
 
+import pytest
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
@@ -41,3 +43,41 @@ def test_plot_throughput_draws_the_committed_h100_figures(tmp_path):
     data = ROOT / "docs" / "data" / "2026-12-15-h100" / "bench_env.json"
     _script("plot_throughput").main([str(data), str(out)])
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_physics_settings_quick_measures_each_variant_against_the_reference(tmp_path):
+    out = tmp_path / "physics.json"
+    coarse = "substeps=2,iterations=1,ls_iterations=2"
+    _script("physics_settings").main(
+        ["--quick", "--robots", "biped4", "--variants", coarse, "mjcf", "--out", str(out)]
+    )
+    result = json.loads(out.read_text())
+    assert result["quick"] is True and result["references"] == {"biped4": "mjcf"}
+    ref, row = result["rows"]
+    assert (ref["variant"], row["variant"]) == ("mjcf", coarse), "the reference runs first"
+    settings = [
+        tuple(r[k] for k in ("substeps", "timestep_s", "iterations", "ls_iterations"))
+        for r in (ref, row)
+    ]
+    assert settings == [(5, 0.02, 4, 6), (2, 0.05, 1, 2)], "the MJCF's, then the override"
+    for r in (ref, row):
+        assert r["num_envs"] == 4 and r["gait_actions"] == 5
+        assert r["gait_control_steps_per_s"] > 0 and r["gait_compile_s"] > 0
+        steps = r["gait_control_steps_per_s"] * r["substeps"]
+        assert r["gait_physics_steps_per_s"] == pytest.approx(steps)
+        assert r["random_control_steps_per_s"] > 0 and r["random_compile_s"] > 0
+        assert 0.0 <= r["frac_nonfinite"] <= r["frac_fallen"] <= 1.0
+        assert abs(r["forward_m_mean"]) < 0.2, "5 actions move the torso centimetres"
+    assert ref["is_reference"] and not row["is_reference"]
+    assert ref["forward_dev_m"] == 0.0 and ref["end_xy_dev_m_mean"] == 0.0
+    assert row["forward_dev_m"] == row["forward_m_mean"] - ref["forward_m_mean"]
+    assert row["end_xy_dev_m_mean"] > 0.0, "a coarser physics ends somewhere else"
+
+
+def test_physics_settings_parses_variants():
+    module = _script("physics_settings")
+    assert module.parse_variant("mjcf") == module.PhysicsOptions()
+    assert module.parse_variant("substeps=20, iterations=8") == module.PhysicsOptions(20, 8, 0)
+    for bad in ("substep=2", "substeps", "substeps=two", "iterations=-1"):
+        with pytest.raises(ValueError, match="substep|iterations"):
+            module.parse_variant(bad)

@@ -9,9 +9,10 @@ import pytest
 from brax.envs import training
 
 import bipedrl
-from bipedrl import actions, encoding, reference
-from bipedrl.env import TaskState
-from bipedrl.training import _where_done
+from bipedrl import actions, config, encoding, reference
+from bipedrl.env import BipedEnv, TaskState
+from bipedrl.env_config import PhysicsOptions
+from bipedrl.training import _where_done, stage_env
 
 BATCH = 8
 
@@ -178,3 +179,27 @@ def test_robot_xml_and_public_names():
     for r in bipedrl.ROBOTS:
         assert bipedrl.robot_xml(r).is_file()
     assert actions.decode(actions.encode([1, -1, 0, 1]), 4).tolist() == [1, -1, 0, 1]
+
+
+def test_physics_options_reach_the_environment_and_the_config():
+    env = bipedrl.make_env("biped4", "front", physics={"substeps": 10, "iterations": 2})
+    assert env.cfg.physics == PhysicsOptions(substeps=10, iterations=2)
+    assert env.spec.substeps == 10 and env.spec.model.opt.timestep == pytest.approx(0.01)
+    assert env.spec.model.opt.iterations == 2 and env.spec.model.opt.ls_iterations == 6
+    assert bipedrl.make_env("biped4", "front").spec.substeps == 5
+    # `--set env.physics.FIELD=VALUE` goes through the generic override machinery.
+    cfg = config.with_overrides(
+        config.TrainConfig(), ["env.physics.substeps=10", "env.physics.ls_iterations=3"]
+    )
+    assert cfg.env.physics == PhysicsOptions(substeps=10, ls_iterations=3)
+    assert config.from_json(config.to_json(cfg)) == cfg
+    for built in (BipedEnv(cfg.env), stage_env(cfg, cfg.stage_plan()[0])):
+        assert built.spec.substeps == 10 and built.spec.model.opt.ls_iterations == 3
+    with pytest.raises(ValueError, match=r"env\.physics\.iterations="):
+        config.with_overrides(config.TrainConfig(), ["env.physics.iterations=-2"])
+    with pytest.raises(ValueError, match=r"env\.physics\.substep\b"):
+        config.with_overrides(config.TrainConfig(), ["env.physics.substep=10"])
+    # A config saved before the field existed loads with the MJCF's settings.
+    old = config.to_dict(config.TrainConfig())
+    del old["env"]["physics"]
+    assert config.from_dict(old).env.physics == PhysicsOptions()

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from bipedrl import actions, reference, robots
+from bipedrl.env_config import PhysicsOptions
 
 MOTORS = {"biped4": 4, "biped6": 6}
 
@@ -86,3 +87,55 @@ def test_hold_stands_still(robot: str, seed: int | None) -> None:
     drift = np.linalg.norm(traj.torso_pos - spec.stand_qpos[:3], axis=1)
     assert drift.max() < 0.03
     assert np.degrees(traj.tilt.max()) < 5.0
+
+
+MJCF_OPTION = {"timestep": 0.02, "substeps": 5, "iterations": 4, "ls_iterations": 6}
+
+
+@pytest.mark.parametrize("robot", robots.ROBOTS)
+def test_default_physics_keeps_the_mjcf_option(robot: str) -> None:
+    spec = robots.load(robot)
+    assert robots.load(robot, PhysicsOptions()) is spec, "one cached model for the default"
+    assert spec.model.opt.timestep == MJCF_OPTION["timestep"]
+    assert spec.substeps == MJCF_OPTION["substeps"]
+    assert spec.model.opt.iterations == MJCF_OPTION["iterations"]
+    assert spec.model.opt.ls_iterations == MJCF_OPTION["ls_iterations"]
+
+
+@pytest.mark.parametrize("robot", robots.ROBOTS)
+def test_physics_options_override_the_mjcf_option(robot: str) -> None:
+    spec = robots.load(robot, PhysicsOptions(substeps=10, iterations=2, ls_iterations=3))
+    assert spec.substeps == 10
+    assert spec.model.opt.timestep == pytest.approx(0.01)
+    assert spec.model.opt.iterations == 2
+    assert spec.model.opt.ls_iterations == 3
+    # One field at a time: the others stay the MJCF's, and the default model is untouched.
+    only = robots.load(robot, PhysicsOptions(iterations=1))
+    assert only.substeps == 5 and only.model.opt.ls_iterations == 6
+    assert only.model.opt.iterations == 1
+    assert robots.load(robot).model.opt.iterations == MJCF_OPTION["iterations"]
+    # A timestep that does not divide 0.1 s exactly in binary still gives whole substeps.
+    odd = robots.load(robot, PhysicsOptions(substeps=3))
+    assert odd.substeps == 3 and odd.substeps * odd.model.opt.timestep == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize("field", ["substeps", "iterations", "ls_iterations"])
+@pytest.mark.parametrize("value", [-1, 2.0, True, 1001])
+def test_bad_physics_options_name_the_field(field: str, value: object) -> None:
+    with pytest.raises(ValueError, match=rf"env\.physics\.{field}="):
+        PhysicsOptions(**{field: value})
+
+
+def test_load_refuses_what_is_not_physics_options() -> None:
+    with pytest.raises(ValueError, match="physics=.*PhysicsOptions"):
+        robots.load("biped4", {"substeps": 10})
+
+
+def test_reference_rollout_takes_the_physics_options() -> None:
+    physics = PhysicsOptions(substeps=10)
+    hold = np.full(20, actions.hold(4))
+    fine = reference.rollout("biped4", hold, physics=physics)
+    default = reference.rollout("biped4", hold)
+    assert not fine.fallen.any() and np.isfinite(fine.qpos).all()
+    # Ten substeps of 0.01 s settle the stance differently from five of 0.02 s.
+    assert not np.allclose(fine.qpos, default.qpos, atol=1e-9)
