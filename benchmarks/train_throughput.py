@@ -185,6 +185,7 @@ def run(args: argparse.Namespace) -> dict:
                 rows[-1]["train_env_steps_per_s"] / rows[-1]["env_only_steps_per_s"]
             )
             print(json.dumps(rows[-1]), flush=True)
+            write_json(args.out, {**machine(), "train": rows, "host_dqn": host})  # so far
     result = {**machine(), "train": rows, "host_dqn": host}
     print(
         f"\n{'robot':8} {'envs':>7} {'train st/s':>12} {'upd/s':>9} {'env-only st/s':>14} "
