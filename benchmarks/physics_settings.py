@@ -45,7 +45,7 @@ import numpy as np
 from bipedrl import gaits, reference, robots
 from bipedrl._mjx import mjx
 from bipedrl.bench import bench_mjx, machine, write_json
-from bipedrl.env import BipedEnv, make_env, physics_fault
+from bipedrl.env import BipedEnv, make_env
 from bipedrl.env_config import PhysicsOptions
 
 #: The variants measured by default, as ``--variants`` takes them.
@@ -128,10 +128,11 @@ def gait_physics(env: BipedEnv, n: int, steps: int, repeats: int, seed: int) -> 
         [reference.decode(a, spec.motors) for a in gaits.gait_actions(spec.name, "forward", steps)]
     )
     delta = jnp.asarray(dirs * spec.params.action_step, jnp.float32)
-    mx = mjx.put_model(spec.model)
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), n))
-    cos_tilt = float(np.cos(np.radians(spec.params.fall_tilt_deg)))
-    torso = spec.torso_id
+    # The environment's own substeps and fall rule (its energy and unused measures are
+    # dropped by XLA as dead code).
+    simulate = jax.vmap(lambda d: env._simulate(d)[0])
+    measure = jax.vmap(env._measure)
 
     def roll(data: mjx.Data, target: jax.Array, start: jax.Array):
         none = jnp.zeros((n,), bool)
@@ -139,19 +140,11 @@ def gait_physics(env: BipedEnv, n: int, steps: int, repeats: int, seed: int) -> 
         def one(carry, d):
             data, target, fell, fault, xy = carry
             target = jnp.clip(target + d, spec.ctrl_low, spec.ctrl_high)
-            data = data.replace(ctrl=target.astype(data.ctrl.dtype))
-            data = jax.lax.scan(
-                lambda x, _: (jax.vmap(mjx.step, (None, 0))(mx, x), None),
-                data,
-                None,
-                length=spec.substeps,
-            )[0]
-            fault_now = jax.vmap(physics_fault)(data)
-            pos = data.xpos[:, torso]
-            upright = data.xmat[:, torso, 2, 2]
-            fall_now = fault_now | (pos[:, 2] < spec.params.fall_height) | ~(upright >= cos_tilt)
-            xy = jnp.where((fell | fall_now)[:, None], xy, pos[:, :2])
-            fault = fault | (fault_now & ~fell)
+            data = simulate(data.replace(ctrl=target.astype(data.ctrl.dtype)))
+            m = measure(data)
+            fall_now = m["fallen"]
+            xy = jnp.where((fell | fall_now)[:, None], xy, m["xy"])
+            fault = fault | (m["nonfinite"] & ~fell)
             return (data, target, fell | fall_now, fault, xy), None
 
         carry = (data, target, none, none, start)

@@ -156,12 +156,9 @@ def bench_mjx(
     return row
 
 
-def bench_c(robot: str, actions: int, rollouts: int, physics: PhysicsOptions | None = None) -> dict:
-    """MuJoCo's C engine: one thread, and ``mujoco.rollout`` over every core.
-
-    ``physics`` (substeps, solver iterations) defaults to the MJCF's, as in :func:`bench_mjx`.
-    """
-    spec = robots.load(robot, physics)
+def bench_c(robot: str, actions: int, rollouts: int) -> dict:
+    """MuJoCo's C engine: one thread, and ``mujoco.rollout`` over every core."""
+    spec = robots.load(robot)
     m = spec.model
     rng = np.random.default_rng(0)
     targets = rng.uniform(spec.ctrl_low, spec.ctrl_high, size=(actions, spec.motors))

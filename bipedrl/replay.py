@@ -174,17 +174,18 @@ def sample(
     included = jnp.cumprod(
         jnp.concatenate([jnp.ones((batch_size, 1), bool), ~done[:, :-1]], axis=1), axis=1
     ).astype(jnp.float32)
-    powers = jnp.asarray(gamma, jnp.float32) ** jnp.arange(n_step, dtype=jnp.float32)
+    g = jnp.asarray(gamma, jnp.float32)
+    powers = g ** jnp.arange(n_step, dtype=jnp.float32)
     steps = included.sum(axis=1).astype(jnp.int32)  # k in [1, n]
     last = steps - 1
     last_terminal = jnp.take_along_axis(terminal, last[:, None], axis=1)[:, 0]
-    discount = jnp.asarray(gamma, jnp.float32) ** steps * (1.0 - last_terminal)
+    after = g**steps  # discount of whatever follows the window
+    discount = after * (1.0 - last_terminal)
     last_row = jnp.take_along_axis(window, last[:, None], axis=1)[:, 0]
     ret = (included * powers * reward).sum(axis=1)
     if absorbing:
         last_reward = jnp.take_along_axis(reward, last[:, None], axis=1)[:, 0]
-        g = jnp.asarray(gamma, jnp.float32)
-        ret = ret + last_terminal * g**steps * last_reward / (1.0 - g)
+        ret = ret + last_terminal * after * last_reward / (1.0 - g)
     return Batch(
         obs=state.data.obs[first, env],
         action=state.data.action[first, env],
