@@ -81,3 +81,33 @@ def test_physics_settings_parses_variants():
     for bad in ("substep=2", "substeps", "substeps=two", "iterations=-1"):
         with pytest.raises(ValueError, match="substep|iterations"):
             module.parse_variant(bad)
+
+
+def test_results_table_reproduces_the_committed_front_rows(capsys):
+    data = ROOT / "docs" / "data" / "2026-12-15-h100"
+    _script("results_table").main([str(data / "biped4-paper-binary-A")])
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    cells = [c.strip() for c in last.strip("|").split("|")]
+    # docs/results.md, run A: 49 % / 12 % / 39 %, score -0.02, 263 steps, 587 J/m, CoT 29.9,
+    # 8.4M transitions (best at 7.3M), 51,475 episodes and 178 s to the best chunk.
+    assert cells[1:] == [
+        "49 %", "12 %", "39 %", "-0.02", "263", "587 J/m", "29.9",
+        "8.4M (7.3M)", "51,475", "178 s",
+    ]  # fmt: skip
+
+
+def test_results_table_adds_earlier_stages_to_the_last_stages_best():
+    summary = _script("results_table").training_summary(
+        [
+            {"stage": 0, "transitions": 100, "episodes": 10, "wall_s": 1.0},
+            {"stage": 0, "transitions": 200, "episodes": 30, "wall_s": 2.0, "eval/new_best": 1.0},
+            {"stage": 1, "transitions": 100, "episodes": 5, "wall_s": 3.0, "eval/new_best": 1.0},
+            {"stage": 1, "transitions": 200, "episodes": 9, "wall_s": 4.0},
+        ]
+    )
+    assert summary == {
+        "run_transitions": 400,
+        "best_transitions": 300,
+        "best_episodes": 35,
+        "best_wall_s": 3.0,
+    }

@@ -1,0 +1,139 @@
+"""Markdown rows of the results tables in ``docs/results.md`` from run directories.
+
+Each RUN is a run directory of ``bipedrl train`` (its ``config.json`` and ``metrics.jsonl``)
+and the ``bipedrl eval --json`` of its best parameters: ``RUN.eval.json`` beside it (as
+``benchmarks/train_parallel.sh`` writes), else ``RUN/eval_gpu.json``; ``RUN=EVAL.json`` names
+the file. One row per run: success, falls, timeouts, score, steps to goal, energy per metre
+walked, cost of transport, transitions of the run and of its best chunk, episodes and wall
+time to that chunk.
+
+    python benchmarks/results_table.py OUT/b4_front_abs OUT/b6_front_abs=other.eval.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+from collections.abc import Sequence
+
+from bipedrl import robots
+
+#: Below this straight-line travel (m) energy per metre is not reported (balance, turn).
+MIN_DISTANCE_M = 0.05
+#: Standard gravity (m/s^2) for the cost of transport.
+GRAVITY = 9.81
+
+HEADER = (
+    "| run | success | falls | timeouts | score | steps to goal | energy per metre "
+    "| cost of transport | env steps: run (best at) | episodes to best | wall to best |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|"
+)
+
+
+def robot_mass_kg(robot: str) -> float:
+    """Total mass (kg) of ``robot``'s model."""
+    model = robots.load(robot).model
+    return float(sum(model.body_mass))
+
+
+def eval_path(run: str) -> tuple[pathlib.Path, pathlib.Path]:
+    """The run directory and its evaluation JSON for a RUN argument (see the module doc)."""
+    run_dir, _, explicit = run.partition("=")
+    path = pathlib.Path(run_dir)
+    if explicit:
+        return path, pathlib.Path(explicit)
+    for candidate in (path.parent / f"{path.name}.eval.json", path / "eval_gpu.json"):
+        if candidate.is_file():
+            return path, candidate
+    raise SystemExit(
+        f"{run}: no evaluation JSON ({path.name}.eval.json beside it or eval_gpu.json in it); "
+        "name one as RUN=EVAL.json"
+    )
+
+
+def training_summary(rows: Sequence[dict]) -> dict:
+    """Totals of a run's ``metrics.jsonl`` rows up to the last stage's best evaluation.
+
+    Transitions and episodes are counted per stage in the log, so the totals add the
+    earlier stages' final counts to the best row's. ``wall_s`` is the process's seconds.
+
+    Returns:
+        ``run_transitions`` (all stages), ``best_transitions``, ``best_episodes`` and
+        ``best_wall_s`` (``None`` where no evaluation became a best).
+    """
+    if not rows:
+        raise SystemExit("metrics.jsonl has no rows")
+    last_stage = max(r["stage"] for r in rows)
+    final = {}
+    for r in rows:
+        final[r["stage"]] = r
+    earlier_t = sum(final[s]["transitions"] for s in final if s < last_stage)
+    earlier_e = sum(final[s]["episodes"] for s in final if s < last_stage)
+    best = [r for r in rows if r["stage"] == last_stage and r.get("eval/new_best")]
+    out = {"run_transitions": earlier_t + final[last_stage]["transitions"]}
+    if best:
+        b = best[-1]
+        out.update(
+            best_transitions=earlier_t + b["transitions"],
+            best_episodes=earlier_e + b["episodes"],
+            best_wall_s=b["wall_s"],
+        )
+    else:
+        out.update(best_transitions=None, best_episodes=None, best_wall_s=None)
+    return out
+
+
+def _millions(n: int | None) -> str:
+    return "–" if n is None else f"{n / 1e6:.1f}M"
+
+
+def row(label: str, ev: dict, summary: dict, mass_kg: float) -> str:
+    """One markdown row from an evaluation JSON and a :func:`training_summary`."""
+    pct = lambda x: f"{100 * x:.0f} %"  # noqa: E731
+    steps = f"{ev['mean_steps_to_goal']:.0f}" if ev["success_rate"] > 0 else "–"
+    if ev["distance_m"] >= MIN_DISTANCE_M:
+        per_m = ev["energy_per_episode_j"] / ev["distance_m"]
+        energy, cot = f"{per_m:,.0f} J/m", f"{per_m / (mass_kg * GRAVITY):.1f}"
+    else:
+        energy = cot = "–"
+    best_e = "–" if summary["best_episodes"] is None else f"{summary['best_episodes']:,}"
+    wall = "–" if summary["best_wall_s"] is None else f"{summary['best_wall_s']:.0f} s"
+    cells = [
+        label,
+        pct(ev["success_rate"]),
+        pct(ev["fall_rate"]),
+        pct(ev["timeout_rate"]),
+        f"{ev['score']:.2f}",
+        steps,
+        energy,
+        cot,
+        f"{_millions(summary['run_transitions'])} ({_millions(summary['best_transitions'])})",
+        best_e,
+        wall,
+    ]
+    return "| " + " | ".join(cells) + " |"
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Print the header and one row per RUN."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("runs", nargs="+", metavar="RUN", help="run directory, or RUN=EVAL.json")
+    args = p.parse_args(argv)
+    print(HEADER)
+    for run in args.runs:
+        run_dir, ev_path = eval_path(run)
+        try:
+            cfg = json.loads((run_dir / "config.json").read_text())
+            with open(run_dir / "metrics.jsonl") as f:
+                rows = [json.loads(line) for line in f if line.strip()]
+            ev = json.loads(ev_path.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise SystemExit(f"{run}: {e}") from None
+        mass = robot_mass_kg(cfg["env"]["robot"])
+        label = f"{run_dir.name} ({cfg['env']['robot']} {ev['task']}, {ev['episodes']} episodes)"
+        print(row(label, ev, training_summary(rows), mass))
+
+
+if __name__ == "__main__":
+    main()
