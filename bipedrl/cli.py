@@ -286,7 +286,7 @@ def _eval(args: argparse.Namespace) -> int:
     pol, env = _policy_and_env(args)
     cfg = pol.config
     learner = dqn.make_learner(cfg.dqn, pol.num_actions, pol.motors)
-    run = jax.jit(evaluate.make_evaluator(env, learner, args.episodes))
+    run = jax.jit(evaluate.make_evaluator(env, learner.q_values, args.episodes))
     n = args.episodes * evaluate.num_goals(env)
     print(f"evaluating {n} episodes of {env.cfg.task} in one batch ...", file=sys.stderr)
     t0 = time.perf_counter()

@@ -47,6 +47,7 @@ class TaskState:
         prev_score: shaped score after the previous action.
         check_heading: success also needs the goal's heading (from the task).
         survive: success is lasting the episode without a fall (from the task).
+        push_key: the episode's PRNG key of the push directions (``env.push_speed``).
     """
 
     goal: jax.Array
@@ -58,6 +59,7 @@ class TaskState:
     prev_score: jax.Array
     check_heading: jax.Array
     survive: jax.Array
+    push_key: jax.Array
 
 
 def _wrap_deg(a: jax.Array) -> jax.Array:
@@ -131,7 +133,7 @@ class BipedEnv(Env):
         """Like :meth:`reset`, with the goal chosen by index into the task's goals.
 
         Args:
-            rng: a PRNG key for the noise.
+            rng: a PRNG key for the noise (and the episode's pushes, ``env.push_speed``).
             goal_index: int32 in ``[0, num_goals)``.
         """
         spec = self.spec
@@ -154,6 +156,7 @@ class BipedEnv(Env):
             prev_score=jnp.zeros((), jnp.float32),
             check_heading=jnp.asarray(self.task.check_heading),
             survive=jnp.asarray(self.task.survive),
+            push_key=jax.random.fold_in(rng, 1),
         )
         q = self._quantities(m, task)
         terms = rewards.terms(
@@ -182,7 +185,8 @@ class BipedEnv(Env):
         target = jnp.clip(
             task.target + dirs * spec.params.action_step, spec.ctrl_low, spec.ctrl_high
         ).astype(jnp.float32)
-        data, energy = self._simulate(state.pipeline_state.replace(ctrl=target))
+        data = self._push(state.pipeline_state.replace(ctrl=target), task)
+        data, energy = self._simulate(data)
         # A step that blew up ends the episode as a fall; its physics is replaced by the
         # standing keyframe so that nothing computed from it (obs, reward, metrics) is NaN.
         fault = physics_fault(data)
@@ -246,6 +250,24 @@ class BipedEnv(Env):
     )
 
     # -- pieces -----------------------------------------------------------------------------
+    def _push(self, data: mjx.Data, task: TaskState) -> mjx.Data:
+        """Add ``env.push_speed`` m/s of horizontal torso velocity if this action is a push's.
+
+        Pushes come at actions ``push_interval``, ``2 * push_interval``, ... of the episode
+        (``task.steps`` counts the actions before this one), each in a direction drawn from
+        ``task.push_key`` and the action's index. Without pushes the data is returned as is.
+        """
+        cfg = self.cfg
+        if cfg.push_speed == 0.0:
+            return data
+        due = (task.steps + 1) % cfg.push_interval == 0
+        angle = jax.random.uniform(
+            jax.random.fold_in(task.push_key, task.steps), (), maxval=2.0 * jnp.pi
+        )
+        kick = jnp.where(due, cfg.push_speed, 0.0) * jnp.stack([jnp.cos(angle), jnp.sin(angle)])
+        # The free joint's first three dofs are the torso's linear velocity in the world frame.
+        return data.replace(qvel=data.qvel.at[:2].add(kick.astype(data.qvel.dtype)))
+
     def _simulate(self, data: mjx.Data) -> tuple[mjx.Data, jax.Array]:
         """``substeps`` physics steps; returns the data and the motors' energy in joules."""
         dof = self.spec.dof_adr

@@ -104,6 +104,10 @@ class EnvConfig:
         reach_radius: the goal is reached within this distance, metres.
         heading_tolerance_deg: ... and, where the goal has a heading to hold, within this error.
         reset_noise: uniform noise on the standing joint angles at reset, radians.
+        push_speed: a push every ``push_interval`` actions sets the torso moving by this
+            much more, m/s, in a uniformly random horizontal direction (0: no pushes). The
+            held standing pose survives any push below about 0.3 m/s (``docs/robots.md``).
+        push_interval: actions between pushes; the first comes after ``push_interval``.
         physics: physics settings (substeps, solver iterations) replacing the MJCF's; the
             defaults keep the MJCF's.
     """
@@ -119,6 +123,8 @@ class EnvConfig:
     reach_radius: float = 0.10
     heading_tolerance_deg: float = 15.0
     reset_noise: float = 0.02
+    push_speed: float = 0.0
+    push_interval: int = 50
     physics: PhysicsOptions = dataclasses.field(default_factory=PhysicsOptions)
 
     def __post_init__(self) -> None:
@@ -141,6 +147,8 @@ class EnvConfig:
             low_open=True,
         )
         _validate.number("env.reset_noise", self.reset_noise, low=0.0, high=0.5)
+        _validate.number("env.push_speed", self.push_speed, low=0.0, high=5.0)
+        _validate.number("env.push_interval", self.push_interval, low=1, integer=True)
         if self.task == "custom" and not self.goals:
             raise ValueError(
                 "env.goals must hold at least one (x, y, heading) goal when env.task='custom'"

@@ -14,9 +14,11 @@ from brax.envs.base import Env
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from bipedrl.distributed import AXIS
-from bipedrl.dqn import Learner, Params
+from bipedrl.dqn import Params
 
 Evaluator = Callable[[Params, jax.Array], dict[str, jax.Array]]
+#: ``(params, obs (B, D)) -> (B, num_actions)`` joint-action values, e.g. ``Learner.q_values``.
+QFunction = Callable[[Params, jax.Array], jax.Array]
 
 
 def num_goals(env: Env) -> int:
@@ -25,7 +27,7 @@ def num_goals(env: Env) -> int:
 
 
 def make_evaluator(
-    env: Env, learner: Learner, episodes_per_goal: int, mesh: Mesh | None = None
+    env: Env, q_values: QFunction, episodes_per_goal: int, mesh: Mesh | None = None
 ) -> Evaluator:
     """A jittable ``evaluate(params, key) -> metrics`` over ``episodes_per_goal`` per goal.
 
@@ -79,7 +81,7 @@ def make_evaluator(
 
         def body(c: dict) -> dict:
             s, active = c["state"], c["active"]
-            q = learner.q_values(params, s.obs)
+            q = q_values(params, s.obs)
             a = jnp.argmax(q, axis=-1).astype(jnp.int32)
             q_taken = jnp.take_along_axis(q, a[:, None], axis=-1)[:, 0]
             nxt = step(s, a)

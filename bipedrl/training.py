@@ -480,7 +480,7 @@ def _train_stage(
         state, evals, best_score = _resume(ckpt, state)
         chunk = make_chunk(env, learner, cfg, stage, teacher_params is not None, mesh)
         evaluator = jax.jit(
-            evaluate.make_evaluator(env, learner, cfg.loop.eval_episodes, mesh=mesh)
+            evaluate.make_evaluator(env, learner.q_values, cfg.loop.eval_episodes, mesh=mesh)
         )
         teacher_arg = teacher_params if teacher_params is not None else np.zeros((), np.float32)
         transitions = int(distributed.to_host(state.transitions))

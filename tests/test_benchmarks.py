@@ -111,3 +111,14 @@ def test_results_table_adds_earlier_stages_to_the_last_stages_best():
         "best_episodes": 35,
         "best_wall_s": 3.0,
     }
+
+
+def test_hold_baseline_stands_until_a_push_topples_it(tmp_path):
+    out = tmp_path / "hold.json"
+    rows = _script("hold_baseline").main(
+        ["--robots", "biped4", "--push-speeds", "0.6", "--episodes", "4", "--out", str(out)]
+    )
+    (row,) = rows
+    assert row["fall_rate"] == 1.0 and row["success_rate"] == 0.0
+    # (Unpushed, the held pose stands for 500 actions: tests/test_robots.py.)
+    assert json.loads(out.read_text())["rows"][0]["push_speed"] == 0.6

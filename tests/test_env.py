@@ -203,3 +203,34 @@ def test_physics_options_reach_the_environment_and_the_config():
     old = config.to_dict(config.TrainConfig())
     del old["env"]["physics"]
     assert config.from_dict(old).env.physics == PhysicsOptions()
+
+
+def test_pushes_kick_the_torso_on_schedule_in_random_directions(compiled4):
+    pushed = bipedrl.make_env("biped4", "balance", push_speed=0.5, push_interval=3)
+    state = compiled4.reset("balance")(_keys(5))
+    task: TaskState = state.info["task"]
+    push = jax.jit(jax.vmap(pushed._push))
+    # The action after 2 others is the first push: exactly 0.5 m/s more, horizontally.
+    kicked = push(state.pipeline_state, task.replace(steps=task.steps + 2))
+    dv = np.asarray(kicked.qvel - state.pipeline_state.qvel)
+    np.testing.assert_allclose(np.linalg.norm(dv[:, :2], axis=1), 0.5, rtol=1e-5)
+    np.testing.assert_array_equal(dv[:, 2:], 0.0)
+    angles = np.arctan2(dv[:, 1], dv[:, 0])
+    assert np.ptp(angles) > 1.0, "directions must differ between episodes"
+    again = push(state.pipeline_state, task.replace(steps=task.steps + 2))
+    np.testing.assert_array_equal(again.qvel, kicked.qvel)
+    for steps in (0, 1, 3):  # not due: unchanged
+        same = push(state.pipeline_state, task.replace(steps=task.steps + steps))
+        np.testing.assert_array_equal(same.qvel, state.pipeline_state.qvel)
+    # Through `step`: identical to the unpushed robot until the push, then moved by it.
+    hold = jnp.full((BATCH,), 40, jnp.int32)
+    step = jax.jit(jax.vmap(pushed.step))
+    a = b = state
+    for t in range(3):
+        a, b = step(a, hold), compiled4.step(b, hold)
+        moved = np.abs(np.asarray(a.pipeline_state.qpos - b.pipeline_state.qpos)).max()
+        assert (moved > 1e-3) if t == 2 else (moved == 0.0), (t, moved)
+    with pytest.raises(ValueError, match=r"env\.push_interval"):
+        bipedrl.make_env("biped4", "balance", push_interval=0)
+    with pytest.raises(ValueError, match=r"env\.push_speed"):
+        bipedrl.make_env("biped4", "balance", push_speed=-1.0)

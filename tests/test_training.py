@@ -261,7 +261,8 @@ def test_evaluator_counts_every_goal():
     cfg = _cfg()
     learner = dqn.make_learner(cfg.dqn, env.num_actions, 0, axis_name=distributed.AXIS)
     params = learner.init(jax.random.PRNGKey(0), jnp.zeros((1, env.observation_size))).params
-    out = jax.jit(evaluate.make_evaluator(env, learner, 3))(params.online, jax.random.PRNGKey(0))
+    evaluator = jax.jit(evaluate.make_evaluator(env, learner.q_values, 3))
+    out = evaluator(params.online, jax.random.PRNGKey(0))
     assert float(out["episodes"]) == 3
     total = float(out["success_rate"] + out["fall_rate"] + out["timeout_rate"])
     assert total == pytest.approx(1.0)
