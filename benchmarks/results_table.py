@@ -19,7 +19,9 @@ from collections.abc import Sequence
 
 from bipedrl import robots
 
-#: Below this straight-line travel (m) energy per metre is not reported (balance, turn).
+#: Tasks whose goals are at the start: energy per metre is not reported for them.
+NO_TRAVEL = ("balance", "turn")
+#: ... nor below this straight-line travel of the torso, metres.
 MIN_DISTANCE_M = 0.05
 #: Standard gravity (m/s^2) for the cost of transport.
 GRAVITY = 9.81
@@ -92,7 +94,7 @@ def row(label: str, ev: dict, summary: dict, mass_kg: float) -> str:
     """One markdown row from an evaluation JSON and a :func:`training_summary`."""
     pct = lambda x: f"{100 * x:.0f} %"  # noqa: E731
     steps = f"{ev['mean_steps_to_goal']:.0f}" if ev["success_rate"] > 0 else "–"
-    if ev["distance_m"] >= MIN_DISTANCE_M:
+    if ev["task"] not in NO_TRAVEL and ev["distance_m"] >= MIN_DISTANCE_M:
         per_m = ev["energy_per_episode_j"] / ev["distance_m"]
         energy, cot = f"{per_m:,.0f} J/m", f"{per_m / (mass_kg * GRAVITY):.1f}"
     else:

@@ -22,10 +22,11 @@ def test_both_robots_ship_a_front_policy():
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_policy_loads_by_name_and_matches_its_robot(name):
     robot, task = name.split("/")
-    policy = bipedrl.load_policy(name, env=bipedrl.make_env(robot, task))
+    env = bipedrl.make_env(robot, task)
+    policy = bipedrl.load_policy(name, env=env)
     assert policy.task == task and policy.config.env.robot == robot
     figures = json.loads((POLICIES_DIR / name / "eval.json").read_text())
-    assert figures["eval_cpu"]["episodes"] == 100
+    assert figures["eval_cpu"]["episodes"] == 100 * env.num_goals
 
 
 def test_shipped_biped4_front_reaches_its_goal_on_the_cpu(capsys):
