@@ -106,7 +106,7 @@ class EnvConfig:
         reset_noise: uniform noise on the standing joint angles at reset, radians.
         push_speed: a push every ``push_interval`` actions sets the torso moving by this
             much more, m/s, in a uniformly random horizontal direction (0: no pushes). The
-            held standing pose survives any push below about 0.3 m/s (``docs/robots.md``).
+            held standing pose rides out 0.3 m/s and falls at 0.4 (``docs/robots.md``).
         push_interval: actions between pushes; the first comes after ``push_interval``.
         physics: physics settings (substeps, solver iterations) replacing the MJCF's; the
             defaults keep the MJCF's.
