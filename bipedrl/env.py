@@ -47,7 +47,8 @@ class TaskState:
         prev_score: shaped score after the previous action.
         check_heading: success also needs the goal's heading (from the task).
         survive: success is lasting the episode without a fall (from the task).
-        push_key: the episode's PRNG key of the push directions (``env.push_speed``).
+        push_seed: uint32 seed of the episode's push directions (``env.push_speed``); a seed
+            rather than a key so that states reset from raw and typed keys stay alike.
     """
 
     goal: jax.Array
@@ -59,7 +60,7 @@ class TaskState:
     prev_score: jax.Array
     check_heading: jax.Array
     survive: jax.Array
-    push_key: jax.Array
+    push_seed: jax.Array
 
 
 def _wrap_deg(a: jax.Array) -> jax.Array:
@@ -156,7 +157,7 @@ class BipedEnv(Env):
             prev_score=jnp.zeros((), jnp.float32),
             check_heading=jnp.asarray(self.task.check_heading),
             survive=jnp.asarray(self.task.survive),
-            push_key=jax.random.fold_in(rng, 1),
+            push_seed=jax.random.bits(jax.random.fold_in(rng, 1), dtype=jnp.uint32),
         )
         q = self._quantities(m, task)
         terms = rewards.terms(
@@ -255,14 +256,14 @@ class BipedEnv(Env):
 
         Pushes come at actions ``push_interval``, ``2 * push_interval``, ... of the episode
         (``task.steps`` counts the actions before this one), each in a direction drawn from
-        ``task.push_key`` and the action's index. Without pushes the data is returned as is.
+        ``task.push_seed`` and the action's index. Without pushes the data is returned as is.
         """
         cfg = self.cfg
         if cfg.push_speed == 0.0:
             return data
         due = (task.steps + 1) % cfg.push_interval == 0
         angle = jax.random.uniform(
-            jax.random.fold_in(task.push_key, task.steps), (), maxval=2.0 * jnp.pi
+            jax.random.fold_in(jax.random.key(task.push_seed), task.steps), (), maxval=2.0 * jnp.pi
         )
         kick = jnp.where(due, cfg.push_speed, 0.0) * jnp.stack([jnp.cos(angle), jnp.sin(angle)])
         # The free joint's first three dofs are the torso's linear velocity in the world frame.
