@@ -521,7 +521,9 @@ def _train_stage(
                             best_score = float(ev["score"])
                         row["eval/new_best"] = 1.0
                     evals += 1
-                # Every chunk, so that a crash loses at most the chunk in flight.
+                # Every chunk, so that a crash loses at most the chunk in flight. The log row
+                # is written in the same deferred block: a signal during the save must not
+                # leave a checkpoint whose chunk the metrics never record.
                 with interrupts.deferred():
                     ckpt.save_latest(
                         transitions,
@@ -529,14 +531,14 @@ def _train_stage(
                         {"evals": evals, "best_score": best_score, **meta},
                     )
                     saved = transitions
-                log.record(
-                    stage=index,
-                    task=stage.task,
-                    transitions=transitions,
-                    episodes=episodes,
-                    wall_s=now - t0,
-                    values=row,
-                )
+                    log.record(
+                        stage=index,
+                        task=stage.task,
+                        transitions=transitions,
+                        episodes=episodes,
+                        wall_s=now - t0,
+                        values=row,
+                    )
         except KeyboardInterrupt:
             with interrupts.deferred():
                 _save_interrupted(ckpt, state, saved, evals, best_score)
