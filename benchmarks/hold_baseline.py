@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
 import platform
 import sys
 
@@ -21,6 +20,7 @@ import jax.numpy as jnp
 
 import bipedrl
 from bipedrl import actions, evaluate
+from bipedrl.bench import write_json
 
 
 def hold_q_values(motors: int) -> evaluate.QFunction:
@@ -39,7 +39,7 @@ def measure(robot: str, task: str, episodes: int, seed: int, **env_overrides: fl
     env = bipedrl.make_env(robot, task, **env_overrides)
     ev = jax.jit(evaluate.make_evaluator(env, hold_q_values(env.motors), episodes))
     m = jax.device_get(ev(None, jax.random.PRNGKey(seed)))
-    out = {k: (v.tolist() if getattr(v, "ndim", 0) else float(v)) for k, v in m.items()}
+    out = {k: v.tolist() for k, v in m.items()}
     return {"robot": robot, "task": task, **env_overrides, **out}
 
 
@@ -83,8 +83,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
             "command": "python benchmarks/hold_baseline.py "
             + " ".join(sys.argv[1:] if argv is None else argv),
         }
-        with open(args.out, "w") as f:
-            json.dump({**meta, "rows": rows}, f, indent=1)
+        write_json(args.out, {**meta, "rows": rows})
     return rows
 
 
