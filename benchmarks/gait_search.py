@@ -5,7 +5,7 @@ This reproduces how the tables of :mod:`bipedrl.gaits` were found. A gait is a p
 :func:`bipedrl.actions.encode` takes them), tiled to ``--steps`` actions. Each candidate is
 rolled out on MuJoCo's C engine with the exact action semantics of
 :func:`bipedrl.reference.rollout` (targets start at ``stand_ctrl``, move by ``action_step``
-per action and are clipped to the control range, ``substeps`` physics steps per action),
+(or ``--action-step``) per action and are clipped to the control range, ``substeps`` physics steps per action),
 in parallel worker processes, from the ``stand`` keyframe and from
 ``--noise`` extra starts with uniform ±0.02 rad noise on the joint angles (the environment's
 reset noise). Its score is the *worst* over those starts, so gaits that only work thanks to
@@ -58,10 +58,13 @@ _SIM: Simulator | None = None
 class Simulator:
     """C-engine rollouts of direction tables from the stand pose (and noisy starts)."""
 
-    def __init__(self, robot: str, steps: int, noise: int, noise_seed: int = 100) -> None:
+    def __init__(
+        self, robot: str, steps: int, noise: int, action_step: float = 0.0, noise_seed: int = 100
+    ) -> None:
         self.spec = robots.load(robot)
         self.model = self.spec.model
         self.steps = steps
+        self.action_step = action_step or self.spec.params.action_step
         self.data = mujoco.MjData(self.model)
         self.starts = [self.spec.stand_qpos.copy()]
         for k in range(1, noise + 1):
@@ -77,7 +80,7 @@ class Simulator:
         target = spec.stand_ctrl.astype(float).copy()
         out = np.empty((self.steps, spec.motors))
         for t in range(self.steps):
-            target = target + dirs[t] * spec.params.action_step
+            target = target + dirs[t] * self.action_step
             target = np.clip(target, spec.ctrl_low, spec.ctrl_high)
             out[t] = target
         return out
@@ -108,9 +111,9 @@ class Simulator:
         return np.stack(pool.map(_run_one, list(tables), chunksize=1))
 
 
-def _init_worker(robot: str, steps: int, noise: int) -> None:
+def _init_worker(robot: str, steps: int, noise: int, action_step: float) -> None:
     global _SIM
-    _SIM = Simulator(robot, steps, noise)
+    _SIM = Simulator(robot, steps, noise, action_step)
 
 
 def _run_one(rows: np.ndarray) -> np.ndarray:
@@ -147,9 +150,11 @@ def score(qpos: np.ndarray, behaviour: str, spec: robots.RobotSpec, args: argpar
 
 
 def search(args: argparse.Namespace) -> tuple[float, np.ndarray]:
-    sim = Simulator(args.robot, args.steps, args.noise)
+    sim = Simulator(args.robot, args.steps, args.noise, args.action_step)
     pool = multiprocessing.Pool(
-        args.workers or os.cpu_count(), _init_worker, (args.robot, args.steps, args.noise)
+        args.workers or os.cpu_count(),
+        _init_worker,
+        (args.robot, args.steps, args.noise, args.action_step),
     )
     m = sim.spec.motors
     rng = np.random.default_rng(args.seed)
@@ -192,6 +197,12 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=500, help="actions per rollout")
     parser.add_argument("--noise", type=int, default=4, help="noisy starts besides the stand")
     parser.add_argument("--init", action="store_true", help="start from the current table")
+    parser.add_argument(
+        "--action-step",
+        type=float,
+        default=0.0,
+        help="radians per +1/-1 action (0: the robot's, 0.1); what a faster robot would need",
+    )
     parser.add_argument("--move-cap", type=float, default=0.6)
     parser.add_argument("--turn-cap", type=float, default=180.0)
     parser.add_argument("--max-heading", type=float, default=12.0)
