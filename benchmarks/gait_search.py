@@ -5,8 +5,8 @@ This reproduces how the tables of :mod:`bipedrl.gaits` were found. A gait is a p
 :func:`bipedrl.actions.encode` takes them), tiled to ``--steps`` actions. Each candidate is
 rolled out on MuJoCo's C engine with the exact action semantics of
 :func:`bipedrl.reference.rollout` (targets start at ``stand_ctrl``, move by ``action_step``
-(or ``--action-step``) per action and are clipped to the control range, ``substeps`` physics steps per action),
-in parallel worker processes, from the ``stand`` keyframe and from
+(or ``--action-step``) per action and are clipped to the control range, ``substeps``
+physics steps per action), in parallel worker processes, from the ``stand`` keyframe and from
 ``--noise`` extra starts with uniform ±0.02 rad noise on the joint angles (the environment's
 reset noise). Its score is the *worst* over those starts, so gaits that only work thanks to
 one lucky chaotic slip score badly.

@@ -30,7 +30,11 @@ def _policy_arguments(
     """The options of the commands that run a policy (``eval``, ``render``)."""
     p.add_argument("policy", help="run directory, or a shipped policy such as biped4/front")
     p.add_argument("--task", choices=tasks, help="task (default: the policy's own)")
-    p.add_argument("--goals", help='custom goals "x,y,heading_deg;..." (metres, degrees)')
+    p.add_argument(
+        "--goals",
+        help="goals \"x,y,heading_deg;...\" (metres, degrees) replacing the task's; the task's "
+        "success rule stays (front, far, side, three: heading not checked; --task custom: checked)",
+    )
     p.add_argument(
         "--episodes", type=int, default=episodes, help="episodes per goal (default: %(default)s)"
     )
@@ -222,7 +226,7 @@ def _train(args: argparse.Namespace) -> int:
 
 def _policy_and_env(args: argparse.Namespace) -> tuple[Policy, BipedEnv]:
     """The policy named on the command line and its environment (``--task``/``--goals``)."""
-    from bipedrl import policy, training
+    from bipedrl import policy, tasks, training
 
     pol = policy.load_policy(args.policy, stage=args.stage)
     if args.episodes < 1:
@@ -230,7 +234,12 @@ def _policy_and_env(args: argparse.Namespace) -> tuple[Policy, BipedEnv]:
     cfg = pol.config
     task = args.task or pol.task
     goals = parse_goals(args.goals) if args.goals else ()
-    env_cfg = dataclasses.replace(cfg.env, task="custom" if goals else task, goals=goals)
+    env_cfg = dataclasses.replace(cfg.env, task=task, goals=goals)
+    if goals and tasks.make_task(env_cfg).survive:
+        raise ValueError(
+            f"--goals: task {task} has no goal to replace (success is lasting the episode); "
+            "pass --task custom to reach these goals"
+        )
     stage = config_lib.StageConfig(task=env_cfg.task, total_steps=1)
     env = training.stage_env(dataclasses.replace(cfg, env=env_cfg), stage)
     pol.check_env(env)
@@ -293,7 +302,8 @@ def _eval(args: argparse.Namespace) -> int:
     out = jax.device_get(run(pol.params, jax.random.PRNGKey(args.seed)))
     print(f"done in {time.perf_counter() - t0:.1f} s (compilation included)", file=sys.stderr)
     figures = {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in out.items()}
-    figures = {"policy": str(args.policy), "task": env.cfg.task, **figures}
+    goals = env.task.goals.astype(float).round(6).tolist()
+    figures = {"policy": str(args.policy), "task": env.cfg.task, "goals": goals, **figures}
     figures["episodes"] = int(figures["episodes"])
     if args.json:
         print(json.dumps(figures))

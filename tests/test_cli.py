@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from bipedrl import cli
@@ -51,6 +52,7 @@ def test_eval_prints_the_figures_as_json(tiny_run, capsys):
         assert key in out, key
     assert out["episodes"] == 1
     assert -1.0 <= out["score"] <= 1.0
+    assert out["task"] == "front" and out["goals"] == [[0.25, 0.0, 0.0]]
 
 
 def test_plot_writes_a_png(tiny_run, tmp_path):
@@ -84,6 +86,29 @@ def test_existing_run_is_refused_and_untouched(tiny_run, capsys):
 def test_malformed_goals(tiny_run, capsys):
     assert cli.main(["eval", str(tiny_run), "--goals", "1,2;3"]) == 2
     assert "x,y,heading_deg" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("extra", "goals", "heading_checked"),
+    [
+        ([], [[0.25, 0.0, 0.0]], False),
+        (["--goals", "0.3,0.1,0; 0.2,0,0"], [[0.3, 0.1, 0.0], [0.2, 0.0, 0.0]], False),
+        (["--task", "custom", "--goals", "0.3,0.1,0"], [[0.3, 0.1, 0.0]], True),
+        (["--task", "turn", "--goals", "0,0,45"], [[0.0, 0.0, 45.0]], True),
+    ],
+)
+def test_goals_replace_the_tasks_goals_and_keep_its_success_rule(
+    tiny_run, extra, goals, heading_checked
+):
+    args = cli._parser().parse_args(["eval", str(tiny_run), *extra])
+    _, env = cli._policy_and_env(args)
+    np.testing.assert_allclose(env.task.goals, goals, atol=1e-6)
+    assert env.task.check_heading is heading_checked
+
+
+def test_goals_for_a_task_without_goals_are_refused(tiny_run, capsys):
+    assert cli.main(["eval", str(tiny_run), "--task", "balance", "--goals", "0.3,0,0"]) == 2
+    assert "--task custom" in capsys.readouterr().err
 
 
 def test_parse_goals():
