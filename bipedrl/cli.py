@@ -226,7 +226,7 @@ def _train(args: argparse.Namespace) -> int:
 
 def _policy_and_env(args: argparse.Namespace) -> tuple[Policy, BipedEnv]:
     """The policy named on the command line and its environment (``--task``/``--goals``)."""
-    from bipedrl import policy, tasks, training
+    from bipedrl import policy, training
 
     pol = policy.load_policy(args.policy, stage=args.stage)
     if args.episodes < 1:
@@ -235,13 +235,13 @@ def _policy_and_env(args: argparse.Namespace) -> tuple[Policy, BipedEnv]:
     task = args.task or pol.task
     goals = parse_goals(args.goals) if args.goals else ()
     env_cfg = dataclasses.replace(cfg.env, task=task, goals=goals)
-    if goals and tasks.make_task(env_cfg).survive:
+    stage = config_lib.StageConfig(task=env_cfg.task, total_steps=1)
+    env = training.stage_env(dataclasses.replace(cfg, env=env_cfg), stage)
+    if goals and env.task.survive:
         raise ValueError(
             f"--goals: task {task} has no goal to replace (success is lasting the episode); "
             "pass --task custom to reach these goals"
         )
-    stage = config_lib.StageConfig(task=env_cfg.task, total_steps=1)
-    env = training.stage_env(dataclasses.replace(cfg, env=env_cfg), stage)
     pol.check_env(env)
     return pol, env
 
