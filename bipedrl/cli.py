@@ -28,6 +28,8 @@ def _policy_arguments(
     p: argparse.ArgumentParser, tasks: Sequence[str], episodes: int, seed_help: str
 ) -> None:
     """The options of the commands that run a policy (``eval``, ``render``)."""
+    from bipedrl.symmetry import Q_RULES
+
     p.add_argument("policy", help="run directory, or a shipped policy such as biped4/front")
     p.add_argument("--task", choices=tasks, help="task (default: the policy's own)")
     p.add_argument(
@@ -39,6 +41,13 @@ def _policy_arguments(
         "--episodes", type=int, default=episodes, help="episodes per goal (default: %(default)s)"
     )
     p.add_argument("--stage", type=int, help="which stage's best (default: the last)")
+    p.add_argument(
+        "--mirror",
+        choices=Q_RULES,
+        default="off",
+        help="also consult each state's left-right mirror image: the mean or the max of the "
+        "two views' action values (default: %(default)s)",
+    )
     p.add_argument("--seed", type=int, default=0, help=f"{seed_help} (default: %(default)s)")
 
 
@@ -243,7 +252,7 @@ def _policy_and_env(args: argparse.Namespace) -> tuple[Policy, BipedEnv]:
             "pass --task custom to reach these goals"
         )
     pol.check_env(env)
-    return pol, env
+    return dataclasses.replace(pol, mirror=args.mirror), env
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -290,12 +299,10 @@ def _render(args: argparse.Namespace) -> int:
 def _eval(args: argparse.Namespace) -> int:
     import jax
 
-    from bipedrl import dqn, evaluate
+    from bipedrl import evaluate
 
     pol, env = _policy_and_env(args)
-    cfg = pol.config
-    learner = dqn.make_learner(cfg.dqn, pol.num_actions, pol.motors)
-    run = jax.jit(evaluate.make_evaluator(env, learner.q_values, args.episodes))
+    run = jax.jit(evaluate.make_evaluator(env, pol.q_function(), args.episodes))
     n = args.episodes * evaluate.num_goals(env)
     print(f"evaluating {n} episodes of {env.cfg.task} in one batch ...", file=sys.stderr)
     t0 = time.perf_counter()
@@ -303,7 +310,13 @@ def _eval(args: argparse.Namespace) -> int:
     print(f"done in {time.perf_counter() - t0:.1f} s (compilation included)", file=sys.stderr)
     figures = {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in out.items()}
     goals = env.task.goals.astype(float).round(6).tolist()
-    figures = {"policy": str(args.policy), "task": env.cfg.task, "goals": goals, **figures}
+    figures = {
+        "policy": str(args.policy),
+        "task": env.cfg.task,
+        "goals": goals,
+        "mirror": pol.mirror,
+        **figures,
+    }
     figures["episodes"] = int(figures["episodes"])
     if args.json:
         print(json.dumps(figures))

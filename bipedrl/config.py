@@ -53,6 +53,9 @@ class DQNConfig:
             return is ``r / (1 - gamma)``: the goal's +1 is then worth more than any stream
             of shaped rewards below 1, and a fall's -1 costs as much as the best stream gains
             (``docs/reward.md``). Off, a terminal step pays its reward once.
+        mirror: replace each sampled transition by its left-right mirror image with
+            probability 1/2 (:mod:`bipedrl.symmetry`), so that what the robot learns turning
+            or stepping to one side also trains the other; needs a mirror-symmetric robot.
         target_update: ``hard`` (copy every ``target_period`` updates) or ``polyak``
             (``target += tau * (online - target)`` after every update).
         target_period: gradient updates between hard copies.
@@ -78,6 +81,7 @@ class DQNConfig:
     max_grad_norm: float = 0.0
     n_step: int = 1
     absorbing_terminal: bool = False
+    mirror: bool = False
     target_update: str = "hard"
     target_period: int = 1000
     tau: float = 0.005
@@ -104,6 +108,7 @@ class DQNConfig:
         _validate.number("dqn.max_grad_norm", self.max_grad_norm, low=0.0)
         _validate.number("dqn.n_step", self.n_step, low=1, integer=True)
         _flag("dqn.absorbing_terminal", self.absorbing_terminal)
+        _flag("dqn.mirror", self.mirror)
         _validate.choice("dqn.target_update", self.target_update, TARGET_UPDATES)
         _validate.number("dqn.target_period", self.target_period, low=1, integer=True)
         _validate.number("dqn.tau", self.tau, low=0.0, high=1.0, low_open=True)

@@ -11,7 +11,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from bipedrl import checkpoint, dqn
+from bipedrl import _validate, checkpoint, dqn, evaluate, robots, symmetry
 from bipedrl.config import TrainConfig
 
 #: Shipped policies live in ``bipedrl/policies/<robot>/<task>/`` (each a run directory).
@@ -32,6 +32,9 @@ class Policy:
         motors: the robot's motors (0 for environments without).
         observation_size: inputs the network takes.
         meta: the evaluation metrics saved with the parameters.
+        mirror: how the policy also consults the left-right mirror image of each state
+            (:data:`bipedrl.symmetry.Q_RULES`; :func:`bipedrl.symmetry.symmetric_q`): ``off``
+            (the network alone), ``mean`` or ``max``.
     """
 
     params: Any
@@ -42,6 +45,10 @@ class Policy:
     motors: int
     observation_size: int
     meta: dict[str, Any]
+    mirror: str = "off"
+
+    def __post_init__(self) -> None:
+        _validate.choice("mirror", self.mirror, symmetry.Q_RULES)
 
     @property
     def robot(self) -> str:
@@ -68,12 +75,24 @@ class Policy:
                 f"{theirs[1]} motors, {theirs[2]} inputs)"
             )
 
-    def __call__(self, obs: jax.Array) -> jax.Array:
+    def q_function(self) -> evaluate.QFunction:
+        """``(params, obs (B, D)) -> (B, num_actions)`` joint-action values, mirror included."""
         learner = dqn.make_learner(self.config.dqn, self.num_actions, self.motors)
+        if self.mirror == "off":
+            return learner.q_values
+        spec = robots.load(self.robot, self.config.env.physics)
+        m = symmetry.motor_mirror(spec.model, self.robot)
+        return symmetry.symmetric_q(learner.q_values, m, self.mirror)
+
+    def __call__(self, obs: jax.Array) -> jax.Array:
         obs = jnp.asarray(obs)
-        if obs.ndim == 1:
-            return learner.greedy(self.params, obs[None])[0]
-        return learner.greedy(self.params, obs)
+        batch = obs[None] if obs.ndim == 1 else obs
+        if self.mirror == "off":
+            learner = dqn.make_learner(self.config.dqn, self.num_actions, self.motors)
+            actions = learner.greedy(self.params, batch)
+        else:
+            actions = jnp.argmax(self.q_function()(self.params, batch), axis=-1).astype(jnp.int32)
+        return actions[0] if obs.ndim == 1 else actions
 
 
 def resolve(name_or_dir: str | pathlib.Path) -> pathlib.Path:

@@ -28,7 +28,7 @@ from brax.envs.base import Env, State
 from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from bipedrl import checkpoint, distributed, dqn, evaluate, replay
+from bipedrl import checkpoint, distributed, dqn, evaluate, replay, symmetry
 from bipedrl import config as config_lib
 from bipedrl.config import StageConfig, TrainConfig
 from bipedrl.env import make_env
@@ -122,6 +122,16 @@ def state_shardings(mesh: Mesh) -> TrainState:
     )
 
 
+def _mirror_of(env: Env) -> symmetry.Mirror:
+    spec = getattr(env, "spec", None)
+    if spec is None:
+        raise ValueError(
+            f"dqn.mirror=true needs a biped environment (bipedrl.make_env); "
+            f"{type(env).__name__} has no robot to mirror"
+        )
+    return symmetry.motor_mirror(spec.model, spec.name)
+
+
 def make_chunk(
     env: Env,
     learner: dqn.Learner,
@@ -165,9 +175,15 @@ def make_chunk(
     step = jax.vmap(env.step)
     traces = [0]
 
+    mirror = _mirror_of(env) if d.mirror else None
+
     def updates(learner_state: dqn.DQNState, buffer: replay.ReplayState, key: jax.Array):
         def one(ls: dqn.DQNState, k: jax.Array):
+            if mirror is not None:
+                k, k_flip = jax.random.split(k)
             batch = replay.sample(buffer, k, local_batch, d.n_step, d.gamma, d.absorbing_terminal)
+            if mirror is not None:
+                batch = symmetry.mirror_batch(batch, k_flip, mirror)
             return learner.update(ls, batch)
 
         ls, m = jax.lax.scan(one, learner_state, jax.random.split(key, d.updates_per_step))

@@ -53,6 +53,17 @@ def test_eval_prints_the_figures_as_json(tiny_run, capsys):
     assert out["episodes"] == 1
     assert -1.0 <= out["score"] <= 1.0
     assert out["task"] == "front" and out["goals"] == [[0.25, 0.0, 0.0]]
+    assert out["mirror"] == "off"
+
+
+def test_eval_mirror_is_recorded_and_checked(tiny_run, capsys):
+    capsys.readouterr()
+    assert cli.main(["eval", str(tiny_run), "--episodes", "1", "--mirror", "max", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["mirror"] == "max"
+    with pytest.raises(SystemExit) as e:
+        cli.main(["eval", str(tiny_run), "--mirror", "sideways"])
+    assert e.value.code == 2
+    assert "--mirror: invalid choice: 'sideways'" in capsys.readouterr().err
 
 
 def test_plot_writes_a_png(tiny_run, tmp_path):
