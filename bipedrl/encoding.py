@@ -123,7 +123,9 @@ def angle_flag(degrees: jax.Array | float) -> jax.Array:
 
 def tilt_flag(degrees: jax.Array | float) -> jax.Array:
     """Signed tilt in degrees -> 8-bit offset binary."""
-    return binary(jnp.asarray(degrees, jnp.float32) + TILT_OFFSET, 8)
+    # Round before the offset: float32 is coarser above 128 than below, so rounding
+    # ``t + 128`` would encode +t and -t asymmetrically near half degrees.
+    return binary(jnp.round(jnp.asarray(degrees, jnp.float32)) + TILT_OFFSET, 8)
 
 
 def feet_x_flag(separation_m: jax.Array | float) -> jax.Array:

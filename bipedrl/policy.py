@@ -11,7 +11,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from bipedrl import _validate, checkpoint, dqn, evaluate, robots, symmetry
+from bipedrl import _validate, checkpoint, dqn, evaluate, symmetry
 from bipedrl.config import TrainConfig
 
 #: Shipped policies live in ``bipedrl/policies/<robot>/<task>/`` (each a run directory).
@@ -80,8 +80,7 @@ class Policy:
         learner = dqn.make_learner(self.config.dqn, self.num_actions, self.motors)
         if self.mirror == "off":
             return learner.q_values
-        spec = robots.load(self.robot, self.config.env.physics)
-        m = symmetry.motor_mirror(spec.model, self.robot)
+        m = symmetry.robot_mirror(self.robot)
         return symmetry.symmetric_q(learner.q_values, m, self.mirror)
 
     def __call__(self, obs: jax.Array) -> jax.Array:

@@ -15,6 +15,7 @@ functions are pure and jittable.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -23,7 +24,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from bipedrl import _validate, actions, encoding, replay
+from bipedrl import _validate, actions, encoding, replay, robots
 
 #: Positions and axes closer than this count as equal, metres (or unit-vector components).
 TOLERANCE = 1e-6
@@ -55,40 +56,114 @@ def _reflect_axis(v: np.ndarray) -> np.ndarray:
 
 
 def _line(axes: np.ndarray) -> np.ndarray:
-    """Unit axes ``(..., 3)`` with the sign that makes the largest component positive."""
-    big = np.take_along_axis(axes, np.abs(axes).argmax(axis=-1)[..., None], axis=-1)
-    return axes * np.sign(big)
+    """Unit axes ``(..., 3)`` signed so that their first non-zero component is positive."""
+    first = np.argmax(np.abs(axes) > TOLERANCE, axis=-1)[..., None]
+    return axes * np.sign(np.take_along_axis(axes, first, axis=-1))
 
 
 def _match(points: np.ndarray, targets: np.ndarray) -> np.ndarray | None:
-    """For each point, the index of the target equal to it, or ``None`` if one has none."""
+    """The one-to-one map of points onto equal targets, or ``None`` if there is none."""
     d = np.linalg.norm(points[:, None, :] - targets[None, :, :], axis=-1)
     best = d.argmin(axis=1)
-    return best if np.all(d[np.arange(len(points)), best] < TOLERANCE) else None
+    found = np.all(d[np.arange(len(points)), best] < TOLERANCE)
+    return best if found and len(set(best.tolist())) == len(points) else None
 
 
-def _check_bodies_and_geoms(model: mujoco.MjModel, data: mujoco.MjData, name: str) -> None:
-    mass_pos = np.concatenate([data.xipos, model.body_mass[:, None]], axis=1)
-    mirrored = np.concatenate([_reflect(data.xipos), model.body_mass[:, None]], axis=1)
-    if _match(mirrored, mass_pos) is None:
-        raise ValueError(
-            f"robot {name!r} is not left-right symmetric: its bodies (masses, centres of mass) "
-            "differ"
-        )
-    shape = np.concatenate(
-        [model.geom_type[:, None], model.geom_size, model.geom_contype[:, None]], axis=1
+def _reflect_frames(xmat: np.ndarray) -> np.ndarray:
+    """Reflect orientations ``(n, 9)`` through the xz plane: ``S R S``, ``S = diag(1, -1, 1)``."""
+    flip = np.array([1.0, -1.0, 1.0])
+    return (xmat.reshape(-1, 3, 3) * flip[None, :, None] * flip[None, None, :]).reshape(-1, 9)
+
+
+def _check_mirrored(
+    name: str, what: str, place: np.ndarray, mirrored_place: np.ndarray, same: np.ndarray
+) -> None:
+    """Raise unless every row of ``(place, same)`` has a mirror row ``(mirrored_place, same)``."""
+    a = np.concatenate([mirrored_place, same], axis=1)
+    b = np.concatenate([place, same], axis=1)
+    if _match(a, b) is None:
+        raise ValueError(f"robot {name!r} is not left-right symmetric: its {what} differ")
+
+
+def _check_bodies_geoms_sites(model: mujoco.MjModel, data: mujoco.MjData, name: str) -> None:
+    inertia = np.sort(model.body_inertia, axis=1)
+    _check_mirrored(
+        name,
+        "bodies (masses, inertias, centres of mass)",
+        data.xipos,
+        _reflect(data.xipos),
+        np.concatenate([model.body_mass[:, None], inertia], axis=1),
     )
-    geoms = np.concatenate([data.geom_xpos, shape], axis=1)
-    mirrored = np.concatenate([_reflect(data.geom_xpos), shape], axis=1)
-    if _match(mirrored, geoms) is None:
-        raise ValueError(f"robot {name!r} is not left-right symmetric: its geoms differ")
+    shape = np.concatenate(
+        [
+            model.geom_type[:, None],
+            model.geom_size,
+            model.geom_contype[:, None],
+            model.geom_conaffinity[:, None],
+            model.geom_friction,
+        ],
+        axis=1,
+    )
+    _check_mirrored(
+        name,
+        "geoms (shapes, frames, contacts, friction)",
+        np.concatenate([data.geom_xpos, data.geom_xmat], axis=1),
+        np.concatenate([_reflect(data.geom_xpos), _reflect_frames(data.geom_xmat)], axis=1),
+        shape,
+    )
+    _check_mirrored(
+        name,
+        "sites",
+        data.site_xpos,
+        _reflect(data.site_xpos),
+        np.concatenate([model.site_type[:, None], model.site_size], axis=1),
+    )
+
+
+def _check_motors(
+    model: mujoco.MjModel, name: str, partner: np.ndarray, sign: np.ndarray, key: int
+) -> None:
+    """Raise unless each motor and its partner have mirrored ranges and equal dynamics."""
+    joints = model.actuator_trnid[:, 0]
+    dofs = model.jnt_dofadr[joints]
+
+    def mirrored_range(r: np.ndarray) -> np.ndarray:
+        return np.sort(r[partner] * sign[:, None], axis=1)
+
+    ranges = (model.jnt_range[joints], model.actuator_ctrlrange, model.actuator_forcerange)
+    if not all(np.allclose(mirrored_range(r), r) for r in ranges):
+        raise ValueError(
+            f"robot {name!r} is not left-right symmetric: joint, control or force ranges differ"
+        )
+    dynamics = np.concatenate(
+        [
+            model.dof_damping[dofs, None],
+            model.dof_armature[dofs, None],
+            model.jnt_stiffness[joints, None],
+            model.actuator_gainprm[:, :3],
+            model.actuator_biasprm[:, :3],
+        ],
+        axis=1,
+    )
+    if not np.allclose(dynamics[partner], dynamics):
+        raise ValueError(
+            f"robot {name!r} is not left-right symmetric: joint damping, armature, stiffness or "
+            "actuator gains differ"
+        )
+    ctrl = model.key_ctrl[key]
+    if not np.allclose(ctrl[partner] * sign, ctrl):
+        raise ValueError(f"robot {name!r} is not left-right symmetric: the standing targets differ")
 
 
 def motor_mirror(model: mujoco.MjModel, name: str = "robot") -> Mirror:
     """The motors' mirror map of a robot, checked in its standing keyframe.
 
-    Each motor's partner is the motor whose joint anchor is its anchor reflected through the
-    torso's xz plane; the sign compares the reflected rotation axis with the partner's axis.
+    Each motor's partner is the motor whose joint anchor and axis line are its own reflected
+    through the torso's xz plane; the sign compares the reflected rotation axis with the
+    partner's axis. The check is strict: bodies (mass, principal inertias, centre of mass),
+    geoms (shape, world frame, contact bits, friction) and sites must come in mirrored pairs
+    (or lie on the plane), and partner motors must have mirrored ranges and equal damping,
+    armature, stiffness and actuator gains.
 
     Args:
         model: the robot's compiled model (torso at the origin, facing +x, keyframe ``stand``,
@@ -99,36 +174,35 @@ def motor_mirror(model: mujoco.MjModel, name: str = "robot") -> Mirror:
         The :class:`Mirror`.
 
     Raises:
-        ValueError: the bodies, geoms, joints, joint ranges or standing pose are not
-            mirror-symmetric.
+        ValueError: naming the part that is not mirror-symmetric.
     """
     data = mujoco.MjData(model)
     key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "stand")
     mujoco.mj_resetDataKeyframe(model, data, key)
     mujoco.mj_forward(model, data)
-    _check_bodies_and_geoms(model, data, name)
+    _check_bodies_geoms_sites(model, data, name)
     joints = model.actuator_trnid[:, 0]
     anchors, axes = data.xanchor[joints], data.xaxis[joints]
     # Joints may share an anchor (a hip's yaw and roll), so match anchor and axis line.
     lines = np.concatenate([anchors, _line(axes)], axis=1)
     mirrored = np.concatenate([_reflect(anchors), _line(_reflect_axis(axes))], axis=1)
     partner = _match(mirrored, lines)
-    if partner is None:
+    motors = len(joints)
+    if partner is None or not np.array_equal(partner[partner], np.arange(motors)):
         raise ValueError(f"robot {name!r} is not left-right symmetric: a joint has no mirror")
     sign = np.round(np.sum(_reflect_axis(axes) * axes[partner], axis=1)).astype(np.int64)
-    ranges = model.jnt_range[joints]
-    mirrored_ranges = np.sort(ranges[partner] * sign[:, None], axis=1)
-    ctrl = model.key_ctrl[key]
-    if not np.allclose(mirrored_ranges, ranges) or not np.allclose(ctrl[partner] * sign, ctrl):
-        raise ValueError(
-            f"robot {name!r} is not left-right symmetric: joint ranges or the standing targets "
-            "differ"
-        )
-    motors = len(joints)
-    all_dirs = np.asarray(actions.decode(np.arange(actions.num_actions(motors)), motors))
-    mirrored_dirs = all_dirs[:, partner] * sign
-    table = np.sum((mirrored_dirs + 1) * 3 ** np.arange(motors), axis=1).astype(np.int32)
-    return Mirror(partner=partner.astype(np.int64), sign=sign, actions=table)
+    _check_motors(model, name, partner, sign, key)
+    # Plain NumPy (not actions.decode): this runs at trace time inside jitted policies.
+    index = np.arange(actions.num_actions(motors))
+    dirs = (index[:, None] // 3 ** np.arange(motors)) % 3 - 1
+    table = np.sum((dirs[:, partner] * sign + 1) * 3 ** np.arange(motors), axis=1)
+    return Mirror(partner=partner.astype(np.int64), sign=sign, actions=table.astype(np.int32))
+
+
+@functools.cache
+def robot_mirror(robot: str) -> Mirror:
+    """:func:`motor_mirror` of a shipped robot (one of :data:`bipedrl.ROBOTS`), cached."""
+    return motor_mirror(robots.load(robot).model, robot)
 
 
 def _offsets(motors: int) -> dict[str, tuple[int, int]]:
@@ -248,7 +322,10 @@ def symmetric_q(
     ``Q'(s, a)`` combines ``Q(s, a)`` with ``Q(mirror(s), mirror(a))``, the value the network
     gives the same move seen from the other side: their ``mean``, or their ``max`` (which
     lets a policy that learned to turn one way only turn the other way by acting as if it
-    were its mirror image). ``off`` returns ``q_values`` itself.
+    were its mirror image). ``off`` returns ``q_values`` itself. Either rule makes the greedy
+    policy mirror-equivariant, except at states that are their own mirror image (a robot
+    standing still before a 180° turn), where an action and its mirror tie and the lower
+    index wins.
 
     Args:
         q_values: ``(params, obs (B, D)) -> (B, 3**M)``, e.g. ``Learner.q_values``.
