@@ -92,6 +92,15 @@ def size(motors: int) -> int:
     return sum(f.width for f in layout(motors))
 
 
+def offsets(motors: int) -> dict[str, tuple[int, int]]:
+    """Field name -> ``(start, stop)`` of its slice of the state vector."""
+    out, start = {}, 0
+    for f in layout(motors):
+        out[f.name] = (start, start + f.width)
+        start += f.width
+    return out
+
+
 def binary(value: jax.Array | float, bits: int) -> jax.Array:
     """Round ``value`` to an integer, clip it to ``[0, 2**bits - 1]`` and write its bits.
 
@@ -105,6 +114,12 @@ def binary(value: jax.Array | float, bits: int) -> jax.Array:
     v = jnp.clip(jnp.round(jnp.asarray(value, jnp.float32)), 0, 2**bits - 1).astype(jnp.int32)
     shifts = jnp.arange(bits - 1, -1, -1, dtype=jnp.int32)
     return ((v[..., None] >> shifts) & 1).astype(jnp.int8)
+
+
+def from_binary(bits: jax.Array) -> jax.Array:
+    """The inverse of :func:`binary`: bits ``S + (n,)``, most significant first -> int32 ``S``."""
+    weights = 2 ** jnp.arange(bits.shape[-1] - 1, -1, -1, dtype=jnp.int32)
+    return jnp.sum(bits.astype(jnp.int32) * weights, axis=-1)
 
 
 def dist_to_goal_flag(dist_m: jax.Array | float) -> jax.Array:
@@ -230,10 +245,9 @@ def layout_markdown() -> str:
             "| # | field | width | offset | meaning |",
             "|---|---|---|---|---|",
         ]
-        offset = 0
+        starts = offsets(motors)
         for i, f in enumerate(layout(motors), 1):
-            lines.append(f"| {i} | `{f.name}` | {f.width} | {offset} | {f.meaning} |")
-            offset += f.width
+            lines.append(f"| {i} | `{f.name}` | {f.width} | {starts[f.name][0]} | {f.meaning} |")
         lines.append("")
     lines += [
         "## The richer observation (`env.observation=rich`)",

@@ -192,9 +192,9 @@ def motor_mirror(model: mujoco.MjModel, name: str = "robot") -> Mirror:
         raise ValueError(f"robot {name!r} is not left-right symmetric: a joint has no mirror")
     sign = np.round(np.sum(_reflect_axis(axes) * axes[partner], axis=1)).astype(np.int64)
     _check_motors(model, name, partner, sign, key)
-    # Plain NumPy (not actions.decode): this runs at trace time inside jitted policies.
-    index = np.arange(actions.num_actions(motors))
-    dirs = (index[:, None] // 3 ** np.arange(motors)) % 3 - 1
+    # A constant even when called while a jitted policy is being traced.
+    with jax.ensure_compile_time_eval():
+        dirs = np.asarray(actions.decode(np.arange(actions.num_actions(motors)), motors))
     table = np.sum((dirs[:, partner] * sign + 1) * 3 ** np.arange(motors), axis=1)
     return Mirror(partner=partner.astype(np.int64), sign=sign, actions=table.astype(np.int32))
 
@@ -203,14 +203,6 @@ def motor_mirror(model: mujoco.MjModel, name: str = "robot") -> Mirror:
 def robot_mirror(robot: str) -> Mirror:
     """:func:`motor_mirror` of a shipped robot (one of :data:`bipedrl.ROBOTS`), cached."""
     return motor_mirror(robots.load(robot).model, robot)
-
-
-def _offsets(motors: int) -> dict[str, tuple[int, int]]:
-    out, start = {}, 0
-    for f in encoding.layout(motors):
-        out[f.name] = (start, start + f.width)
-        start += f.width
-    return out
 
 
 def mirror_flags(flags: jax.Array, m: Mirror) -> jax.Array:
@@ -229,21 +221,19 @@ def mirror_flags(flags: jax.Array, m: Mirror) -> jax.Array:
         The mirrored flags, same shape and dtype.
     """
     motors = len(m.partner)
-    o = _offsets(motors)
+    o = encoding.offsets(motors)
     dtype = flags.dtype
 
     def field(name: str) -> jax.Array:
         lo, hi = o[name]
         return flags[..., lo:hi]
 
-    def number(bits: jax.Array) -> jax.Array:
-        weights = 2 ** jnp.arange(bits.shape[-1] - 1, -1, -1, dtype=jnp.int32)
-        return jnp.sum(bits.astype(jnp.int32) * weights, axis=-1)
-
     prev = field("previous_actions").reshape(*flags.shape[:-1], encoding.HISTORY, motors)
     prev = (prev[..., m.partner] * jnp.asarray(m.sign, dtype)).reshape(*flags.shape[:-1], -1)
-    angle = jnp.mod(360 - number(field("angle_away_from_goal_flag")), 360)
-    tilt_y = jnp.clip(2 * encoding.TILT_OFFSET - number(field("orientation_y_flag")), 0, 255)
+    angle = jnp.mod(360 - encoding.from_binary(field("angle_away_from_goal_flag")), 360)
+    tilt_y = jnp.clip(
+        2 * encoding.TILT_OFFSET - encoding.from_binary(field("orientation_y_flag")), 0, 255
+    )
     feet_y = field("feet_y_flag")
     feet_y = feet_y.reshape(*feet_y.shape[:-1], -1, 2)[..., ::-1].reshape(feet_y.shape)
     parts = [
