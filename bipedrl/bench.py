@@ -219,6 +219,7 @@ def run(args: argparse.Namespace) -> dict:
                 rollouts=4 if args.quick else 4 * (os.cpu_count() or 1),
             )
         )
+        print(json.dumps(base[-1]), flush=True)
         for n in args.envs:
             try:
                 rows.append(bench_mjx(robot, n, args.actions, args.repeats))
@@ -226,6 +227,7 @@ def run(args: argparse.Namespace) -> dict:
                 print(f"{robot} n={n}: {type(e).__name__}: {str(e)[:200]}")
                 break
             print(json.dumps(rows[-1]), flush=True)
+            write_json(args.out, {**machine(), "mjx": rows, "c": base})  # kept if cut short
     result = {**machine(), "mjx": rows, "c": base}
     print(
         f"\n{'robot':8} {'envs':>7} {'env ctrl/s':>12} {'phys ctrl/s':>12} {'x rollout':>10} "
