@@ -40,9 +40,34 @@ def test_chunk_speed_times_the_sharded_chunk():
 
 def test_plot_throughput_draws_the_committed_h100_figures(tmp_path):
     out = tmp_path / "env.png"
-    data = ROOT / "docs" / "data" / "2026-12-15-h100" / "bench_env.json"
+    data = ROOT / "docs" / "data" / "2026-12-15-h100-bench" / "bench_env.json"
     _script("plot_throughput").main([str(data), str(out)])
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_env_benchmark_keeps_the_baselines_and_finished_rows_when_cut_short(tmp_path, monkeypatch):
+    """A sweep killed mid-way (a device call's timeout) leaves its JSON with what it measured."""
+    import argparse
+
+    from bipedrl import bench
+
+    monkeypatch.setattr(bench, "bench_c", lambda robot, actions, rollouts: {"robot": robot})
+
+    def fake_mjx(robot, n, actions, repeats):
+        if n > 4:
+            raise KeyboardInterrupt  # not caught as a per-count failure, like a kill
+        return {"robot": robot, "num_envs": n}
+
+    monkeypatch.setattr(bench, "bench_mjx", fake_mjx)
+    out = tmp_path / "env.json"
+    args = argparse.Namespace(
+        robots=["biped4"], envs=[4, 8], actions=2, repeats=1, quick=False, out=str(out)
+    )
+    with pytest.raises(KeyboardInterrupt):
+        bench.run(args)
+    kept = json.loads(out.read_text())
+    assert kept["c"] == [{"robot": "biped4"}]
+    assert kept["mjx"] == [{"robot": "biped4", "num_envs": 4}]
 
 
 def test_physics_settings_quick_measures_each_variant_against_the_reference(tmp_path):
