@@ -211,6 +211,8 @@ def run(args: argparse.Namespace) -> dict:
     if args.quick:
         args.envs, args.actions, args.repeats = [4], 2, 1
     rows, base = [], []
+    # Rewritten after every measurement, so a run cut short keeps what it measured.
+    result = {**machine(), "mjx": rows, "c": base}
     for robot in args.robots:
         base.append(
             bench_c(
@@ -220,6 +222,7 @@ def run(args: argparse.Namespace) -> dict:
             )
         )
         print(json.dumps(base[-1]), flush=True)
+        write_json(args.out, result)
         for n in args.envs:
             try:
                 rows.append(bench_mjx(robot, n, args.actions, args.repeats))
@@ -227,8 +230,7 @@ def run(args: argparse.Namespace) -> dict:
                 print(f"{robot} n={n}: {type(e).__name__}: {str(e)[:200]}")
                 break
             print(json.dumps(rows[-1]), flush=True)
-            write_json(args.out, {**machine(), "mjx": rows, "c": base})  # kept if cut short
-    result = {**machine(), "mjx": rows, "c": base}
+            write_json(args.out, result)
     print(
         f"\n{'robot':8} {'envs':>7} {'env ctrl/s':>12} {'phys ctrl/s':>12} {'x rollout':>10} "
         f"{'env jit s':>9}"
@@ -246,7 +248,6 @@ def run(args: argparse.Namespace) -> dict:
             f"{c['robot']:8} C single thread {c['c_single_control_steps_per_s']:,.0f} ctrl/s; "
             f"rollout x{c['c_rollout_threads']} {c['c_rollout_control_steps_per_s']:,.0f} ctrl/s"
         )
-    write_json(args.out, result)
     return result
 
 

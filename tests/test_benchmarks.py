@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import argparse
 import importlib.util
 import json
 import pathlib
 
 import pytest
+
+from bipedrl import bench
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -47,10 +50,6 @@ def test_plot_throughput_draws_the_committed_h100_figures(tmp_path):
 
 def test_env_benchmark_keeps_the_baselines_and_finished_rows_when_cut_short(tmp_path, monkeypatch):
     """A sweep killed mid-way (a device call's timeout) leaves its JSON with what it measured."""
-    import argparse
-
-    from bipedrl import bench
-
     monkeypatch.setattr(bench, "bench_c", lambda robot, actions, rollouts: {"robot": robot})
 
     def fake_mjx(robot, n, actions, repeats):
