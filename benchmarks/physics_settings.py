@@ -22,9 +22,10 @@ one run on one machine, from one compiled program per variant:
   distance is the settings' effect on this open-loop motion, not a better or worse gait.
 
 Variants are ``mjcf`` (the MJCF's own ``<option>``: 5 substeps of 0.02 s, 4 iterations, 6
-line-search iterations) or comma-separated ``PhysicsOptions`` fields, e.g. ``substeps=10`` or
-``substeps=20,iterations=8``; unset fields keep the MJCF's. The reference runs first, and the
-JSON is rewritten after every variant, so a run cut short by a timeout keeps what it measured.
+line-search iterations, sphere soles) or comma-separated ``PhysicsOptions`` fields, e.g.
+``substeps=10``, ``substeps=20,iterations=8`` or ``soles=box``; unset fields keep the MJCF's.
+The reference runs first (by default the finest, sphere soles before box soles), and the JSON
+is rewritten after every variant, so a run cut short by a timeout keeps what it measured.
 
     python benchmarks/physics_settings.py --out physics.json          # GPU: default variants
     python benchmarks/physics_settings.py --robots biped4 --variants mjcf substeps=10
@@ -69,23 +70,27 @@ _FIELDS = tuple(f.name for f in dataclasses.fields(PhysicsOptions))
 
 
 def parse_variant(text: str) -> PhysicsOptions:
-    """``"mjcf"`` or ``"substeps=10,iterations=2"`` -> :class:`PhysicsOptions`.
+    """``"mjcf"`` or ``"substeps=10,iterations=2"`` or ``"soles=box"`` -> :class:`PhysicsOptions`.
 
     Raises:
-        ValueError: an unknown field, a value that is not an integer, or one out of range.
+        ValueError: an unknown field, a number field whose value is not an integer, or a value
+            out of range or not allowed.
     """
     text = text.strip()
     if text == "mjcf":
         return PhysicsOptions()
-    values: dict[str, int] = {}
+    values: dict[str, int | str] = {}
     for item in text.split(","):
         key, sep, value = item.partition("=")
-        key = key.strip()
+        key, value = key.strip(), value.strip()
         if not sep or key not in _FIELDS:
             raise ValueError(
-                f"variant {text!r}: {item!r} must be FIELD=INT with FIELD one of "
+                f"variant {text!r}: {item!r} must be FIELD=VALUE with FIELD one of "
                 f"{', '.join(_FIELDS)} (or the whole variant 'mjcf')"
             )
+        if key == "soles":
+            values[key] = value
+            continue
         try:
             values[key] = int(value)
         except ValueError:
@@ -187,6 +192,7 @@ def measure(
         "timestep_s": float(opt.timestep),
         "iterations": int(opt.iterations),
         "ls_iterations": int(opt.ls_iterations),
+        "soles": physics.soles,
         "num_envs": args.envs,
         "gait_actions": args.gait_actions,
         "gait_compile_s": gait["compile_s"],
@@ -279,7 +285,9 @@ def run(args: argparse.Namespace) -> dict:
     }
     print(_HEADER, flush=True)
     for robot in args.robots:
-        ref = args.reference or max(variants, key=lambda v: resolved(robot, variants[v]))
+        ref = args.reference or max(
+            variants, key=lambda v: (*resolved(robot, variants[v]), variants[v].soles == "spheres")
+        )
         result["references"][robot] = ref
         # The reference runs first, so every row can be compared with it as soon as it exists.
         order = [ref, *(v for v in variants if v != ref)]

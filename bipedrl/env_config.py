@@ -60,29 +60,40 @@ class RewardWeights:
             )
 
 
+#: Values of ``PhysicsOptions.soles``: the MJCF's sphere soles, or each foot's box.
+SOLES: tuple[str, ...] = ("spheres", "box")
+
+
 @dataclasses.dataclass(frozen=True)
 class PhysicsOptions:
     """Per-run physics settings that replace the robot's MJCF ``<option>`` values.
 
-    Every field's ``0`` keeps the MJCF's value (both shipped robots: ``timestep="0.02"``,
-    i.e. 5 substeps, ``iterations="4"``, ``ls_iterations="6"``). Applied by
-    :func:`bipedrl.robots.load`; the solver (Newton) and integrator (implicitfast) stay the
-    MJCF's. ``benchmarks/physics_settings.py`` measures their effect on speed and stability.
+    Every number's ``0`` keeps the MJCF's value (both shipped robots: ``timestep="0.02"``,
+    i.e. 5 substeps, ``iterations="4"``, ``ls_iterations="6"``), and ``soles="spheres"`` keeps
+    its contacts. Applied by :func:`bipedrl.robots.load`; the solver (Newton) and integrator
+    (implicitfast) stay the MJCF's. ``benchmarks/physics_settings.py`` measures their effect
+    on speed and stability.
 
     Attributes:
         substeps: physics steps per 0.1 s action; the timestep becomes ``0.1 / substeps``
             seconds. 0 keeps the MJCF's timestep.
         iterations: most constraint-solver iterations per physics step. 0 keeps the MJCF's.
         ls_iterations: most line-search iterations per solver iteration. 0 keeps the MJCF's.
+        soles: what of each foot touches the floor, one of :data:`SOLES`: ``"spheres"`` (the
+            MJCF's four 6 mm spheres at the sole's corners) or ``"box"`` (the foot's box
+            instead, whose underside lies at the same height; MJX's box-plane contact differs
+            from the C engine's, see ``docs/robots.md``).
     """
 
     substeps: int = 0
     iterations: int = 0
     ls_iterations: int = 0
+    soles: str = "spheres"
 
     def __post_init__(self) -> None:
         for f in ("substeps", "iterations", "ls_iterations"):
             _validate.number(f"env.physics.{f}", getattr(self, f), low=0, high=1000, integer=True)
+        _validate.choice("env.physics.soles", self.soles, SOLES)
 
 
 @dataclasses.dataclass(frozen=True)

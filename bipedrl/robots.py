@@ -5,7 +5,9 @@ an id:
 
 * body ``torso`` carries the free joint; geoms of the torso and feet are the only ones that
   collide with the floor;
-* sites ``right_foot`` and ``left_foot`` sit at the centre of each sole;
+* sites ``right_foot`` and ``left_foot`` sit at the centre of each sole; each foot's box geom
+  (``r_foot``, ``l_foot``) and its sole spheres (``r_sole0..3``, ``l_sole0..3``, the ones that
+  collide) share the underside's height, so either can carry the contacts;
 * ``<actuator>`` lists one position actuator per motor, in motor order (the order of
   :mod:`bipedrl.actions`), each driving one hinge joint whose range bounds its target;
 * keyframe ``stand`` holds the standing pose (``qpos``) and its targets (``ctrl``).
@@ -124,7 +126,8 @@ def load(name: str, physics: PhysicsOptions | None = None) -> RobotSpec:
         name: one of :data:`ROBOTS`.
         physics: a :class:`bipedrl.env_config.PhysicsOptions` whose non-zero fields replace the
             MJCF's ``timestep`` (as ``0.1 s / substeps``), ``iterations`` and
-            ``ls_iterations``; ``None`` keeps the MJCF's.
+            ``ls_iterations``, and whose ``soles="box"`` moves each foot's floor contact from
+            its sole spheres to its box; ``None`` keeps the MJCF's.
 
     Raises:
         ValueError: an unknown robot, or ``physics`` not a ``PhysicsOptions``.
@@ -138,10 +141,30 @@ def load(name: str, physics: PhysicsOptions | None = None) -> RobotSpec:
     return _load(name, physics)
 
 
+def _compile(xml: pathlib.Path, soles: str) -> mujoco.MjModel:
+    """The MJCF compiled, with each foot's box colliding in place of its spheres if ``"box"``.
+
+    Contacts are changed in the spec, before compiling, so that MuJoCo's per-body collision
+    filters and bounding volumes include the box.
+    """
+    if soles == "spheres":
+        return mujoco.MjModel.from_xml_path(str(xml))
+    spec = mujoco.MjSpec.from_file(str(xml))
+    for side in ("r", "l"):
+        spheres = [spec.geom(f"{side}_sole{i}") for i in range(4)]
+        box = spec.geom(f"{side}_foot")
+        if box is None or None in spheres:
+            raise ValueError(f"{xml}: no geom {side}_foot or {side}_sole0..3 (see bipedrl.robots)")
+        box.contype, box.conaffinity = spheres[0].contype, spheres[0].conaffinity
+        for sphere in spheres:
+            sphere.contype = sphere.conaffinity = 0
+    return spec.compile()
+
+
 @functools.cache
 def _load(name: str, physics: PhysicsOptions) -> RobotSpec:
     xml = robot_xml(name)
-    model = mujoco.MjModel.from_xml_path(str(xml))
+    model = _compile(xml, physics.soles)
     if physics.substeps:
         model.opt.timestep = ACTION_SECONDS / physics.substeps
     if physics.iterations:

@@ -102,8 +102,11 @@ def test_physics_settings_parses_variants():
     module = _script("physics_settings")
     assert module.parse_variant("mjcf") == module.PhysicsOptions()
     assert module.parse_variant("substeps=20, iterations=8") == module.PhysicsOptions(20, 8, 0)
-    for bad in ("substep=2", "substeps", "substeps=two", "iterations=-1"):
-        with pytest.raises(ValueError, match="substep|iterations"):
+    assert module.parse_variant("soles=box,substeps=10") == module.PhysicsOptions(
+        substeps=10, soles="box"
+    )
+    for bad in ("substep=2", "substeps", "substeps=two", "iterations=-1", "soles=boxes"):
+        with pytest.raises(ValueError, match="substep|iterations|soles"):
             module.parse_variant(bad)
 
 

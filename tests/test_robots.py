@@ -119,11 +119,42 @@ def test_physics_options_override_the_mjcf_option(robot: str) -> None:
     assert odd.substeps == 3 and odd.substeps * odd.model.opt.timestep == pytest.approx(0.1)
 
 
+def test_bad_soles_name_the_field_and_the_choices() -> None:
+    with pytest.raises(ValueError, match=r"env\.physics\.soles='boxes'.*'spheres', 'box'"):
+        PhysicsOptions(soles="boxes")
+
+
 @pytest.mark.parametrize("field", ["substeps", "iterations", "ls_iterations"])
 @pytest.mark.parametrize("value", [-1, 2.0, True, 1001])
 def test_bad_physics_options_name_the_field(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=rf"env\.physics\.{field}="):
         PhysicsOptions(**{field: value})
+
+
+@pytest.mark.parametrize("robot", robots.ROBOTS)
+def test_box_soles_move_the_feet_contacts_to_the_boxes(robot: str) -> None:
+    spheres = robots.load(robot)
+    box = robots.load(robot, PhysicsOptions(soles="box"))
+    assert box is not spheres and box.model.opt.iterations == MJCF_OPTION["iterations"]
+
+    def contacts_after_a_second(spec: robots.RobotSpec) -> tuple[set[str], float]:
+        data = mujoco.MjData(spec.model)
+        mujoco.mj_resetDataKeyframe(spec.model, data, 0)
+        for _ in range(50):
+            mujoco.mj_step(spec.model, data)
+        names = {
+            mujoco.mj_id2name(spec.model, mujoco.mjtObj.mjOBJ_GEOM, int(g))
+            for c in data.contact[: data.ncon]
+            for g in (c.geom1, c.geom2)
+        }
+        return names - {"floor"}, float(data.xpos[spec.torso_id, 2])
+
+    names, height = contacts_after_a_second(box)
+    assert names == {"r_foot", "l_foot"}, "only the boxes touch the floor"
+    assert height == pytest.approx(spheres.stand_height, abs=0.005), "it stands on them"
+    names, height = contacts_after_a_second(spheres)
+    assert names == {f"{side}_sole{i}" for side in "rl" for i in range(4)}
+    assert height == pytest.approx(spheres.stand_height, abs=0.005)
 
 
 def test_load_refuses_what_is_not_physics_options() -> None:
