@@ -22,10 +22,11 @@ one run on one machine, from one compiled program per variant:
   distance is the settings' effect on this open-loop motion, not a better or worse gait.
 
 Variants are ``mjcf`` (the MJCF's own ``<option>``: 5 substeps of 0.02 s, 4 iterations, 6
-line-search iterations, sphere soles) or comma-separated ``PhysicsOptions`` fields, e.g.
-``substeps=10``, ``substeps=20,iterations=8`` or ``soles=box``; unset fields keep the MJCF's.
-The reference runs first (by default the finest, sphere soles before box soles), and the JSON
-is rewritten after every variant, so a run cut short by a timeout keeps what it measured.
+line-search iterations, sphere soles, torso contacts) or comma-separated ``PhysicsOptions``
+fields, e.g. ``substeps=10``, ``substeps=20,iterations=8``, ``soles=box`` or
+``torso_contacts=0``; unset fields keep the MJCF's. The reference runs first (by default the
+finest, then sphere soles, then torso contacts), and the JSON is rewritten after every
+variant, so a run cut short by a timeout keeps what it measured.
 
     python benchmarks/physics_settings.py --out physics.json          # GPU: default variants
     python benchmarks/physics_settings.py --robots biped4 --variants mjcf substeps=10
@@ -35,7 +36,6 @@ is rewritten after every variant, so a run cut short by a timeout keeps what it 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 from collections.abc import Sequence
 
@@ -47,7 +47,7 @@ from bipedrl import gaits, reference, robots
 from bipedrl._mjx import mjx
 from bipedrl.bench import bench_mjx, machine, write_json
 from bipedrl.env import BipedEnv, make_env
-from bipedrl.env_config import PhysicsOptions
+from bipedrl.env_config import PhysicsOptions, parse_physics
 
 #: The variants measured by default, as ``--variants`` takes them.
 DEFAULT_VARIANTS: tuple[str, ...] = (
@@ -65,37 +65,6 @@ DEFAULT_VARIANTS: tuple[str, ...] = (
 
 #: The variants of ``--quick`` unless ``--variants`` is given: the MJCF's and a coarser one.
 QUICK_VARIANTS: tuple[str, ...] = ("mjcf", "substeps=2,iterations=1,ls_iterations=2")
-
-_FIELDS = tuple(f.name for f in dataclasses.fields(PhysicsOptions))
-
-
-def parse_variant(text: str) -> PhysicsOptions:
-    """``"mjcf"`` or ``"substeps=10,iterations=2"`` or ``"soles=box"`` -> :class:`PhysicsOptions`.
-
-    Raises:
-        ValueError: an unknown field, a number field whose value is not an integer, or a value
-            out of range or not allowed.
-    """
-    text = text.strip()
-    if text == "mjcf":
-        return PhysicsOptions()
-    values: dict[str, int | str] = {}
-    for item in text.split(","):
-        key, sep, value = item.partition("=")
-        key, value = key.strip(), value.strip()
-        if not sep or key not in _FIELDS:
-            raise ValueError(
-                f"variant {text!r}: {item!r} must be FIELD=VALUE with FIELD one of "
-                f"{', '.join(_FIELDS)} (or the whole variant 'mjcf')"
-            )
-        if key == "soles":
-            values[key] = value
-            continue
-        try:
-            values[key] = int(value)
-        except ValueError:
-            raise ValueError(f"variant {text!r}: {key}={value!r} is not an integer") from None
-    return PhysicsOptions(**values)
 
 
 def resolved(robot: str, physics: PhysicsOptions) -> tuple[int, int, int]:
@@ -193,6 +162,7 @@ def measure(
         "iterations": int(opt.iterations),
         "ls_iterations": int(opt.ls_iterations),
         "soles": physics.soles,
+        "torso_contacts": physics.torso_contacts,
         "num_envs": args.envs,
         "gait_actions": args.gait_actions,
         "gait_compile_s": gait["compile_s"],
@@ -272,9 +242,9 @@ def run(args: argparse.Namespace) -> dict:
     for name in ("envs", "gait_actions", "speed_actions", "repeats"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')}={getattr(args, name)} must be >= 1")
-    variants = {label: parse_variant(label) for label in args.variants}
+    variants = {label: parse_physics(label) for label in args.variants}
     if args.reference is not None and args.reference not in variants:
-        variants[args.reference] = parse_variant(args.reference)
+        variants[args.reference] = parse_physics(args.reference)
     settings = ("envs", "gait_actions", "repeats", "random_speed", "speed_actions", "seed")
     result = {
         **machine(),
@@ -286,7 +256,12 @@ def run(args: argparse.Namespace) -> dict:
     print(_HEADER, flush=True)
     for robot in args.robots:
         ref = args.reference or max(
-            variants, key=lambda v: (*resolved(robot, variants[v]), variants[v].soles == "spheres")
+            variants,
+            key=lambda v: (
+                *resolved(robot, variants[v]),
+                variants[v].soles == "spheres",
+                variants[v].torso_contacts,
+            ),
         )
         result["references"][robot] = ref
         # The reference runs first, so every row can be compared with it as soon as it exists.

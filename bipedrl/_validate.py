@@ -14,6 +14,12 @@ def choice(field: str, value: object, allowed: Iterable[object]) -> None:
         raise ValueError(f"{field}={value!r} is not allowed; choose one of: {names}")
 
 
+def boolean(field: str, value: object) -> None:
+    """Raise unless ``value`` is a ``bool``."""
+    if not isinstance(value, bool):
+        raise ValueError(f"{field}={value!r} must be a bool (true or false)")
+
+
 def number(
     field: str,
     value: object,

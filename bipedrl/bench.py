@@ -19,6 +19,7 @@ apart from run time.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -34,7 +35,7 @@ from mujoco import rollout
 from bipedrl import robots
 from bipedrl._mjx import mjx
 from bipedrl.env import make_env
-from bipedrl.env_config import PhysicsOptions
+from bipedrl.env_config import PhysicsOptions, parse_physics
 
 
 def machine() -> dict:
@@ -156,9 +157,12 @@ def bench_mjx(
     return row
 
 
-def bench_c(robot: str, actions: int, rollouts: int) -> dict:
-    """MuJoCo's C engine: one thread, and ``mujoco.rollout`` over every core."""
-    spec = robots.load(robot)
+def bench_c(robot: str, actions: int, rollouts: int, physics: PhysicsOptions | None = None) -> dict:
+    """MuJoCo's C engine: one thread, and ``mujoco.rollout`` over every core.
+
+    ``physics`` (default: the MJCF's) gives the C engine the same model as the MJX rows.
+    """
+    spec = robots.load(robot, physics)
     m = spec.model
     rng = np.random.default_rng(0)
     targets = rng.uniform(spec.ctrl_low, spec.ctrl_high, size=(actions, spec.motors))
@@ -202,6 +206,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--envs", nargs="+", type=int, default=[256, 1024, 4096, 8192, 16384, 32768])
     p.add_argument("--actions", type=int, default=50, help="actions per timed run")
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument(
+        "--physics",
+        default="mjcf",
+        help="physics settings of MJX and the C baselines alike, as FIELD=VALUE[,...] of "
+        "env.physics (e.g. ls_iterations=2,torso_contacts=0); default mjcf: the MJCF's",
+    )
     p.add_argument("--quick", action="store_true", help="tiny CPU smoke test (not a measurement)")
     p.add_argument("--out", help="write the results as JSON here")
 
@@ -210,22 +220,24 @@ def run(args: argparse.Namespace) -> dict:
     """Run the benchmark with parsed options, print a table and return the results."""
     if args.quick:
         args.envs, args.actions, args.repeats = [4], 2, 1
+    physics = parse_physics(args.physics)
     rows, base = [], []
     # Rewritten after every measurement, so a run cut short keeps what it measured.
-    result = {**machine(), "mjx": rows, "c": base}
+    result = {**machine(), "physics": dataclasses.asdict(physics), "mjx": rows, "c": base}
     for robot in args.robots:
         base.append(
             bench_c(
                 robot,
                 actions=20 if args.quick else 500,
                 rollouts=4 if args.quick else 4 * (os.cpu_count() or 1),
+                physics=physics,
             )
         )
         print(json.dumps(base[-1]), flush=True)
         write_json(args.out, result)
         for n in args.envs:
             try:
-                rows.append(bench_mjx(robot, n, args.actions, args.repeats))
+                rows.append(bench_mjx(robot, n, args.actions, args.repeats, physics))
             except Exception as e:  # out of device memory at the largest counts
                 print(f"{robot} n={n}: {type(e).__name__}: {str(e)[:200]}")
                 break

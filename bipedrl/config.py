@@ -27,11 +27,6 @@ LOSSES: tuple[str, ...] = ("huber", "mse")
 TARGET_UPDATES: tuple[str, ...] = ("hard", "polyak")
 
 
-def _flag(field: str, value: object) -> None:
-    if not isinstance(value, bool):
-        raise ValueError(f"{field}={value!r} must be a bool (true or false)")
-
-
 @dataclasses.dataclass(frozen=True)
 class DQNConfig:
     """The learner: network, loss, optimiser, target network and exploration.
@@ -97,18 +92,18 @@ class DQNConfig:
         for i, width in enumerate(self.hidden):
             _validate.number(f"dqn.hidden[{i}]", width, low=1, integer=True)
         _validate.choice("dqn.head", self.head, HEADS)
-        _flag("dqn.layer_norm", self.layer_norm)
+        _validate.boolean("dqn.layer_norm", self.layer_norm)
         _validate.number("dqn.learning_rate", self.learning_rate, low=0.0, low_open=True)
         _validate.number("dqn.adam_eps", self.adam_eps, low=0.0, low_open=True)
         _validate.number("dqn.gamma", self.gamma, low=0.0, high=1.0, high_open=True)
         _validate.number("dqn.batch_size", self.batch_size, low=1, integer=True)
-        _flag("dqn.double_q", self.double_q)
+        _validate.boolean("dqn.double_q", self.double_q)
         _validate.choice("dqn.loss", self.loss, LOSSES)
         _validate.number("dqn.huber_delta", self.huber_delta, low=0.0, low_open=True)
         _validate.number("dqn.max_grad_norm", self.max_grad_norm, low=0.0)
         _validate.number("dqn.n_step", self.n_step, low=1, integer=True)
-        _flag("dqn.absorbing_terminal", self.absorbing_terminal)
-        _flag("dqn.mirror", self.mirror)
+        _validate.boolean("dqn.absorbing_terminal", self.absorbing_terminal)
+        _validate.boolean("dqn.mirror", self.mirror)
         _validate.choice("dqn.target_update", self.target_update, TARGET_UPDATES)
         _validate.number("dqn.target_period", self.target_period, low=1, integer=True)
         _validate.number("dqn.tau", self.tau, low=0.0, high=1.0, low_open=True)
@@ -171,7 +166,7 @@ class LoopConfig:
         _validate.number("loop.eval_every", self.eval_every, low=1, integer=True)
         _validate.number("loop.eval_episodes", self.eval_episodes, low=1, integer=True)
         _validate.number("loop.seed", self.seed, low=0, high=2**32 - 1, integer=True)
-        _flag("loop.bootstrap_on_timeout", self.bootstrap_on_timeout)
+        _validate.boolean("loop.bootstrap_on_timeout", self.bootstrap_on_timeout)
 
     def chunk_transitions(self) -> int:
         """Transitions per jitted chunk: ``num_envs * chunk_steps``."""
@@ -207,7 +202,7 @@ class StageConfig:
         _validate.choice("stage.task", self.task, TASK_NAMES)
         _validate.number("stage.total_steps", self.total_steps, low=1, integer=True)
         _validate.number("stage.teacher_epsilon", self.teacher_epsilon, low=0.0, high=1.0)
-        _flag("stage.init_from_teacher", self.init_from_teacher)
+        _validate.boolean("stage.init_from_teacher", self.init_from_teacher)
         _validate.number(
             "stage.handover_steps", self.handover_steps, low=0, high=self.total_steps, integer=True
         )

@@ -69,10 +69,10 @@ class PhysicsOptions:
     """Per-run physics settings that replace the robot's MJCF ``<option>`` values.
 
     Every number's ``0`` keeps the MJCF's value (both shipped robots: ``timestep="0.02"``,
-    i.e. 5 substeps, ``iterations="4"``, ``ls_iterations="6"``), and ``soles="spheres"`` keeps
-    its contacts. Applied by :func:`bipedrl.robots.load`; the solver (Newton) and integrator
-    (implicitfast) stay the MJCF's. ``benchmarks/physics_settings.py`` measures their effect
-    on speed and stability.
+    i.e. 5 substeps, ``iterations="4"``, ``ls_iterations="6"``); ``soles="spheres"`` and
+    ``torso_contacts=True`` keep its contacts. Applied by :func:`bipedrl.robots.load`; the
+    solver (Newton) and integrator (implicitfast) stay the MJCF's.
+    ``benchmarks/physics_settings.py`` measures their effect on speed and stability.
 
     Attributes:
         substeps: physics steps per 0.1 s action; the timestep becomes ``0.1 / substeps``
@@ -83,17 +83,65 @@ class PhysicsOptions:
             MJCF's four 6 mm spheres at the sole's corners) or ``"box"`` (the foot's box
             instead, whose underside lies at the same height; MJX's box-plane contact differs
             from the C engine's, see ``docs/robots.md``).
+        torso_contacts: whether the torso's boxes (``torso``, ``battery``) collide with the
+            floor. They only touch it after a fall, which ends the episode (the fall test is
+            the torso's height and tilt, not a contact), so ``False`` changes nothing before a
+            fall and halves the contacts the solver carries: each box-floor pair is four
+            contact rows in MJX whether it touches or not. The fallen robot then sinks through
+            the floor until its reset.
     """
 
     substeps: int = 0
     iterations: int = 0
     ls_iterations: int = 0
     soles: str = "spheres"
+    torso_contacts: bool = True
 
     def __post_init__(self) -> None:
         for f in ("substeps", "iterations", "ls_iterations"):
             _validate.number(f"env.physics.{f}", getattr(self, f), low=0, high=1000, integer=True)
         _validate.choice("env.physics.soles", self.soles, SOLES)
+        _validate.boolean("env.physics.torso_contacts", self.torso_contacts)
+
+
+_PHYSICS_FIELDS = tuple(f.name for f in dataclasses.fields(PhysicsOptions))
+
+
+def parse_physics(text: str) -> PhysicsOptions:
+    """``"mjcf"``, ``"substeps=10,iterations=2"`` or ``"soles=box,torso_contacts=0"`` ->
+    :class:`PhysicsOptions` (``"mjcf"``: the defaults). The command-line form of
+    ``bipedrl bench --physics`` and ``benchmarks/physics_settings.py --variants``.
+
+    Raises:
+        ValueError: an unknown field, a number field whose value is not an integer, a flag
+            that is not ``0``/``1``/``true``/``false``, or a value out of range or not allowed.
+    """
+    text = text.strip()
+    if text == "mjcf":
+        return PhysicsOptions()
+    values: dict[str, int | str | bool] = {}
+    for item in text.split(","):
+        key, sep, value = item.partition("=")
+        key, value = key.strip(), value.strip()
+        if not sep or key not in _PHYSICS_FIELDS:
+            raise ValueError(
+                f"variant {text!r}: {item!r} must be FIELD=VALUE with FIELD one of "
+                f"{', '.join(_PHYSICS_FIELDS)} (or the whole variant 'mjcf')"
+            )
+        if key == "soles":
+            values[key] = value
+            continue
+        if key == "torso_contacts":
+            flags = {"1": True, "true": True, "0": False, "false": False}
+            if value.lower() not in flags:
+                raise ValueError(f"variant {text!r}: {key}={value!r} is not 0, 1, true or false")
+            values[key] = flags[value.lower()]
+            continue
+        try:
+            values[key] = int(value)
+        except ValueError:
+            raise ValueError(f"variant {text!r}: {key}={value!r} is not an integer") from None
+    return PhysicsOptions(**values)
 
 
 @dataclasses.dataclass(frozen=True)

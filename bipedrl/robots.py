@@ -126,8 +126,9 @@ def load(name: str, physics: PhysicsOptions | None = None) -> RobotSpec:
         name: one of :data:`ROBOTS`.
         physics: a :class:`bipedrl.env_config.PhysicsOptions` whose non-zero fields replace the
             MJCF's ``timestep`` (as ``0.1 s / substeps``), ``iterations`` and
-            ``ls_iterations``, and whose ``soles="box"`` moves each foot's floor contact from
-            its sole spheres to its box; ``None`` keeps the MJCF's.
+            ``ls_iterations``, whose ``soles="box"`` moves each foot's floor contact from its
+            sole spheres to its box, and whose ``torso_contacts=False`` stops the torso
+            colliding; ``None`` keeps the MJCF's.
 
     Raises:
         ValueError: an unknown robot, or ``physics`` not a ``PhysicsOptions``.
@@ -141,30 +142,36 @@ def load(name: str, physics: PhysicsOptions | None = None) -> RobotSpec:
     return _load(name, physics)
 
 
-def _compile(xml: pathlib.Path, soles: str) -> mujoco.MjModel:
-    """The MJCF compiled, with each foot's box colliding in place of its spheres if ``"box"``.
+def _compile(xml: pathlib.Path, physics: PhysicsOptions) -> mujoco.MjModel:
+    """The MJCF compiled with ``physics``'s contact choices (``soles``, ``torso_contacts``).
 
     Contacts are changed in the spec, before compiling, so that MuJoCo's per-body collision
-    filters and bounding volumes include the box.
+    filters and bounding volumes agree with them.
     """
-    if soles == "spheres":
+    if physics.soles == "spheres" and physics.torso_contacts:
         return mujoco.MjModel.from_xml_path(str(xml))
     spec = mujoco.MjSpec.from_file(str(xml))
-    for side in ("r", "l"):
-        spheres = [spec.geom(f"{side}_sole{i}") for i in range(4)]
-        box = spec.geom(f"{side}_foot")
-        if box is None or None in spheres:
-            raise ValueError(f"{xml}: no geom {side}_foot or {side}_sole0..3 (see bipedrl.robots)")
-        box.contype, box.conaffinity = spheres[0].contype, spheres[0].conaffinity
-        for sphere in spheres:
-            sphere.contype = sphere.conaffinity = 0
+    if physics.soles == "box":
+        for side in ("r", "l"):
+            spheres = [spec.geom(f"{side}_sole{i}") for i in range(4)]
+            box = spec.geom(f"{side}_foot")
+            if box is None or None in spheres:
+                raise ValueError(
+                    f"{xml}: no geom {side}_foot or {side}_sole0..3 (see bipedrl.robots)"
+                )
+            box.contype, box.conaffinity = spheres[0].contype, spheres[0].conaffinity
+            for sphere in spheres:
+                sphere.contype = sphere.conaffinity = 0
+    if not physics.torso_contacts:
+        for geom in spec.body("torso").geoms:
+            geom.contype = geom.conaffinity = 0
     return spec.compile()
 
 
 @functools.cache
 def _load(name: str, physics: PhysicsOptions) -> RobotSpec:
     xml = robot_xml(name)
-    model = _compile(xml, physics.soles)
+    model = _compile(xml, physics)
     if physics.substeps:
         model.opt.timestep = ACTION_SECONDS / physics.substeps
     if physics.iterations:

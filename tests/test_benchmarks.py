@@ -50,9 +50,9 @@ def test_plot_throughput_draws_the_committed_h100_figures(tmp_path):
 
 def test_env_benchmark_keeps_the_baselines_and_finished_rows_when_cut_short(tmp_path, monkeypatch):
     """A sweep killed mid-way (a device call's timeout) leaves its JSON with what it measured."""
-    monkeypatch.setattr(bench, "bench_c", lambda robot, actions, rollouts: {"robot": robot})
+    monkeypatch.setattr(bench, "bench_c", lambda robot, **_: {"robot": robot})
 
-    def fake_mjx(robot, n, actions, repeats):
+    def fake_mjx(robot, n, *_):
         if n > 4:
             raise KeyboardInterrupt  # not caught as a per-count failure, like a kill
         return {"robot": robot, "num_envs": n}
@@ -60,7 +60,13 @@ def test_env_benchmark_keeps_the_baselines_and_finished_rows_when_cut_short(tmp_
     monkeypatch.setattr(bench, "bench_mjx", fake_mjx)
     out = tmp_path / "env.json"
     args = argparse.Namespace(
-        robots=["biped4"], envs=[4, 8], actions=2, repeats=1, quick=False, out=str(out)
+        robots=["biped4"],
+        envs=[4, 8],
+        actions=2,
+        repeats=1,
+        physics="mjcf",
+        quick=False,
+        out=str(out),
     )
     with pytest.raises(KeyboardInterrupt):
         bench.run(args)
@@ -96,18 +102,6 @@ def test_physics_settings_quick_measures_each_variant_against_the_reference(tmp_
     assert ref["forward_dev_m"] == 0.0 and ref["end_xy_dev_m_mean"] == 0.0
     assert row["forward_dev_m"] == row["forward_m_mean"] - ref["forward_m_mean"]
     assert row["end_xy_dev_m_mean"] > 0.0, "a coarser physics ends somewhere else"
-
-
-def test_physics_settings_parses_variants():
-    module = _script("physics_settings")
-    assert module.parse_variant("mjcf") == module.PhysicsOptions()
-    assert module.parse_variant("substeps=20, iterations=8") == module.PhysicsOptions(20, 8, 0)
-    assert module.parse_variant("soles=box,substeps=10") == module.PhysicsOptions(
-        substeps=10, soles="box"
-    )
-    for bad in ("substep=2", "substeps", "substeps=two", "iterations=-1", "soles=boxes"):
-        with pytest.raises(ValueError, match="substep|iterations|soles"):
-            module.parse_variant(bad)
 
 
 def test_results_table_reproduces_the_committed_front_rows(capsys):

@@ -147,10 +147,16 @@ def test_render_writes_a_gif_of_a_trained_run(tiny_run, tmp_path):
 
 def test_bench_quick_runs_and_writes_json(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    assert cli.main(["bench", "--quick", "--robots", "biped4", "--out", str(out)]) == 0
+    argv = ["bench", "--quick", "--robots", "biped4", "--out", str(out)]
+    assert cli.main([*argv, "--physics", "ls_iterations=2,torso_contacts=0"]) == 0
     result = json.loads(out.read_text())
     assert result["mjx"] and result["c"]
     assert result["c"][0]["c_single_control_steps_per_s"] > 0
+    assert result["physics"]["torso_contacts"] is False and result["mjx"][0]["ls_iterations"] == 2
+    # A bad setting is refused before anything runs, and the earlier results stay.
+    assert cli.main([*argv, "--physics", "soles=boxes"]) == 2
+    assert "env.physics.soles='boxes'" in capsys.readouterr().err
+    assert json.loads(out.read_text()) == result
 
 
 def test_train_joins_a_multi_process_run_through_jax_distributed(monkeypatch, tmp_path):

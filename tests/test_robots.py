@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bipedrl import actions, reference, robots
-from bipedrl.env_config import PhysicsOptions
+from bipedrl.env_config import PhysicsOptions, parse_physics
 
 MOTORS = {"biped4": 4, "biped6": 6}
 
@@ -155,6 +155,19 @@ def test_box_soles_move_the_feet_contacts_to_the_boxes(robot: str) -> None:
     names, height = contacts_after_a_second(spheres)
     assert names == {f"{side}_sole{i}" for side in "rl" for i in range(4)}
     assert height == pytest.approx(spheres.stand_height, abs=0.005)
+
+
+def test_parse_physics_reads_the_command_line_form() -> None:
+    assert parse_physics("mjcf") == PhysicsOptions()
+    assert parse_physics("substeps=20, iterations=8") == PhysicsOptions(20, 8, 0)
+    assert parse_physics("soles=box,substeps=10,torso_contacts=0") == PhysicsOptions(
+        substeps=10, soles="box", torso_contacts=False
+    )
+    assert parse_physics("torso_contacts=true") == PhysicsOptions()
+    bad_variants = ("substep=2", "substeps", "substeps=two", "iterations=-1", "soles=boxes")
+    for bad in (*bad_variants, "torso_contacts=no"):
+        with pytest.raises(ValueError, match="substep|iterations|soles|torso_contacts"):
+            parse_physics(bad)
 
 
 def test_load_refuses_what_is_not_physics_options() -> None:
