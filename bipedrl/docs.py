@@ -40,7 +40,7 @@ def attribute_docs(cls: type) -> dict[str, str]:
             continue
         if line and not line.startswith(" "):
             break
-        match = re.match(r"^ {4}([\w, ]+):\s*(.*)$", line)
+        match = re.match(r"^ {4}(\w[\w, ]*):\s*(.*)$", line)
         if match:
             names = [n.strip() for n in match.group(1).split(",")]
             for n in names:

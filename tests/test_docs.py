@@ -7,6 +7,7 @@ import pathlib
 import pytest
 
 from bipedrl import cli, config, docs
+from bipedrl.env_config import PhysicsOptions
 
 DOCS = pathlib.Path(__file__).parent.parent / "docs"
 
@@ -26,6 +27,10 @@ def test_attribute_docs_reads_google_style_sections():
     described = docs.attribute_docs(config.DQNConfig)
     assert described["gamma"] == "discount per action, in ``[0, 1)``."
     assert described["target_update"].endswith("after every update).")
+    # A continuation line with a colon in it stays part of its field's description.
+    physics = docs.attribute_docs(PhysicsOptions)
+    assert set(physics) == {"substeps", "iterations", "ls_iterations", "soles", "torso_contacts"}
+    assert physics["torso_contacts"].endswith("until its reset.")
 
 
 def test_every_config_field_is_described():
