@@ -286,7 +286,13 @@ def main(argv: Sequence[str] | None = None) -> dict:
     """Entry point: parse ``argv``, run, and return the results."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_arguments(p)
-    return run(p.parse_args(argv))
+    args = p.parse_args(argv)
+    for text in [*args.variants, *([args.reference] if args.reference else [])]:
+        try:
+            parse_physics(text)
+        except ValueError as e:
+            p.error(f"--variants/--reference: {e}")
+    return run(args)
 
 
 if __name__ == "__main__":

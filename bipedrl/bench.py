@@ -267,7 +267,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     """Entry point of ``benchmarks/env_throughput.py``."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_arguments(p)
-    run(p.parse_args(argv))
+    args = p.parse_args(argv)
+    try:
+        parse_physics(args.physics)
+    except ValueError as e:
+        p.error(f"--physics: {e}")
+    run(args)
 
 
 if __name__ == "__main__":

@@ -125,8 +125,8 @@ def parse_physics(text: str) -> PhysicsOptions:
         key, value = key.strip(), value.strip()
         if not sep or key not in _PHYSICS_FIELDS:
             raise ValueError(
-                f"variant {text!r}: {item!r} must be FIELD=VALUE with FIELD one of "
-                f"{', '.join(_PHYSICS_FIELDS)} (or the whole variant 'mjcf')"
+                f"physics {text!r}: {item!r} must be FIELD=VALUE with FIELD one of "
+                f"{', '.join(_PHYSICS_FIELDS)} (or the whole text 'mjcf')"
             )
         if key == "soles":
             values[key] = value
@@ -134,13 +134,13 @@ def parse_physics(text: str) -> PhysicsOptions:
         if key == "torso_contacts":
             flags = {"1": True, "true": True, "0": False, "false": False}
             if value.lower() not in flags:
-                raise ValueError(f"variant {text!r}: {key}={value!r} is not 0, 1, true or false")
+                raise ValueError(f"physics {text!r}: {key}={value!r} is not 0, 1, true or false")
             values[key] = flags[value.lower()]
             continue
         try:
             values[key] = int(value)
         except ValueError:
-            raise ValueError(f"variant {text!r}: {key}={value!r} is not an integer") from None
+            raise ValueError(f"physics {text!r}: {key}={value!r} is not an integer") from None
     return PhysicsOptions(**values)
 
 

@@ -143,3 +143,14 @@ def test_hold_baseline_stands_until_a_push_topples_it(tmp_path):
     assert row["fall_rate"] == 1.0 and row["success_rate"] == 0.0
     # (Unpushed, the held pose stands for 500 actions: tests/test_robots.py.)
     assert json.loads(out.read_text())["rows"][0]["push_speed"] == 0.6
+
+
+def test_benchmark_scripts_refuse_bad_physics_before_running(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        _script("physics_settings").main(["--variants", "mjcf", "soles=boxes"])
+    assert exit_info.value.code == 2
+    assert "--variants/--reference: env.physics.soles='boxes'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        bench.main(["--physics", "torso_contacts=maybe"])
+    assert exit_info.value.code == 2
+    assert "--physics: physics 'torso_contacts=maybe'" in capsys.readouterr().err
