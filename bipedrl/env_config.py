@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import typing
 
 from bipedrl import _validate
 from bipedrl.robots import ROBOTS
@@ -104,7 +105,9 @@ class PhysicsOptions:
         _validate.boolean("env.physics.torso_contacts", self.torso_contacts)
 
 
-_PHYSICS_FIELDS = tuple(f.name for f in dataclasses.fields(PhysicsOptions))
+#: ``PhysicsOptions`` field -> its type, which says how :func:`parse_physics` reads its value.
+_PHYSICS_TYPES: dict[str, type] = typing.get_type_hints(PhysicsOptions)
+_FLAGS = {"1": True, "true": True, "0": False, "false": False}
 
 
 def parse_physics(text: str) -> PhysicsOptions:
@@ -123,24 +126,23 @@ def parse_physics(text: str) -> PhysicsOptions:
     for item in text.split(","):
         key, sep, value = item.partition("=")
         key, value = key.strip(), value.strip()
-        if not sep or key not in _PHYSICS_FIELDS:
+        if not sep or key not in _PHYSICS_TYPES:
             raise ValueError(
                 f"physics {text!r}: {item!r} must be FIELD=VALUE with FIELD one of "
-                f"{', '.join(_PHYSICS_FIELDS)} (or the whole text 'mjcf')"
+                f"{', '.join(_PHYSICS_TYPES)} (or the whole text 'mjcf')"
             )
-        if key == "soles":
+        kind = _PHYSICS_TYPES[key]
+        if kind is str:
             values[key] = value
-            continue
-        if key == "torso_contacts":
-            flags = {"1": True, "true": True, "0": False, "false": False}
-            if value.lower() not in flags:
+        elif kind is bool:
+            if value.lower() not in _FLAGS:
                 raise ValueError(f"physics {text!r}: {key}={value!r} is not 0, 1, true or false")
-            values[key] = flags[value.lower()]
-            continue
-        try:
-            values[key] = int(value)
-        except ValueError:
-            raise ValueError(f"physics {text!r}: {key}={value!r} is not an integer") from None
+            values[key] = _FLAGS[value.lower()]
+        else:
+            try:
+                values[key] = int(value)
+            except ValueError:
+                raise ValueError(f"physics {text!r}: {key}={value!r} is not an integer") from None
     return PhysicsOptions(**values)
 
 
