@@ -38,10 +38,24 @@ def _peak_bytes() -> int | None:
     return stats.get("peak_bytes_in_use")
 
 
-def train_config(robot: str, num_envs: int, quick: bool) -> config.TrainConfig:
-    """The ``gpu`` preset reduced to ``front`` at ``num_envs`` (tiny with ``quick``)."""
+def train_config(
+    robot: str, num_envs: int, quick: bool, chunk_steps: int | None = None
+) -> config.TrainConfig:
+    """The ``gpu`` preset reduced to ``front`` at ``num_envs`` (tiny with ``quick``).
+
+    ``chunk_steps`` (default: the preset's) sets the control steps per jitted chunk. The
+    evaluation interval grows to one chunk where the preset's is shorter, since evaluations
+    happen between chunks (the benchmark times chunks only).
+    """
     cfg = config.single_task(config.preset("gpu"), "front")
-    sets = [f"env.robot={robot}", f"loop.num_envs={num_envs}"]
+    steps = chunk_steps or cfg.loop.chunk_steps
+    every = max(cfg.loop.eval_every, num_envs * steps)
+    sets = [
+        f"env.robot={robot}",
+        f"loop.num_envs={num_envs}",
+        f"loop.chunk_steps={steps}",
+        f"loop.eval_every={every}",
+    ]
     if quick:
         sets += [
             "dqn.batch_size=64",
@@ -53,9 +67,11 @@ def train_config(robot: str, num_envs: int, quick: bool) -> config.TrainConfig:
     return config.with_overrides(cfg, sets)
 
 
-def bench_train(robot: str, num_envs: int, chunks: int, quick: bool) -> dict:
+def bench_train(
+    robot: str, num_envs: int, chunks: int, quick: bool, chunk_steps: int | None = None
+) -> dict:
     """Compile and time the training chunk at ``num_envs`` environments."""
-    cfg = train_config(robot, num_envs, quick)
+    cfg = train_config(robot, num_envs, quick, chunk_steps)
     stage = cfg.stage_plan()[0]
     env = training.stage_env(cfg, stage)
     mesh = distributed.make_mesh()
@@ -175,7 +191,7 @@ def run(args: argparse.Namespace) -> dict:
         print(json.dumps(host[-1]), flush=True)
         for n in args.envs:
             try:
-                rows.append(bench_train(robot, n, args.chunks, args.quick))
+                rows.append(bench_train(robot, n, args.chunks, args.quick, args.chunk_steps))
                 env_only.append(bench_mjx(robot, n, args.actions, repeats=2))
             except Exception as e:  # out of device memory at the largest counts
                 print(f"{robot} n={n}: {type(e).__name__}: {str(e)[:200]}")
@@ -217,6 +233,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument("--robots", nargs="+", default=["biped4", "biped6"])
     p.add_argument("--envs", nargs="+", type=int, default=[1024, 4096, 16384])
     p.add_argument("--chunks", type=int, default=2, help="timed chunks per env count")
+    p.add_argument(
+        "--chunk-steps", type=int, help="control steps per jitted chunk (default: the preset's)"
+    )
     p.add_argument("--actions", type=int, default=50, help="actions per env-only timed run")
     p.add_argument("--host-steps", type=int, default=2000, help="timed host-loop env steps")
     p.add_argument("--host-train-every", type=int, default=10, help="CleanRL's default: 10")

@@ -33,6 +33,15 @@ def test_train_throughput_quick_measures_the_loop_and_the_host_baseline(tmp_path
     assert host["host_env_steps_per_s"] > 0 and host["host_updates_per_s"] > 0
 
 
+def test_train_throughput_config_is_valid_past_the_presets_eval_interval():
+    """65,536 robots fill the gpu preset's evaluation interval in under one chunk."""
+    module = _script("train_throughput")
+    cfg = module.train_config("biped4", 65536, quick=False)
+    assert cfg.loop.eval_every == 65536 * cfg.loop.chunk_steps
+    assert module.train_config("biped4", 65536, False, chunk_steps=64).loop.chunk_steps == 64
+    assert module.train_config("biped4", 1024, False).loop.eval_every == 8_388_608
+
+
 def test_chunk_speed_times_the_sharded_chunk():
     out = _script("chunk_speed").main(
         ["--envs", "4", "--chunk-steps", "4", "--batch", "16", "--chunks", "2"]
