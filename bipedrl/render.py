@@ -40,6 +40,8 @@ MAX_TRAIL = 150
 
 _GOAL_RGBA = np.array([0.1, 0.8, 0.2, 0.6], np.float32)
 _TRAIL_RGBA = np.array([0.9, 0.5, 0.1, 0.9], np.float32)
+#: The Debian packages that provide each off-screen backend (for error messages).
+_GL_PACKAGES = {"egl": "libegl1", "osmesa": "libosmesa6"}
 _PROBE = "import mujoco; c = mujoco.GLContext(8, 8); c.make_current(); c.free()"
 
 
@@ -96,11 +98,18 @@ def select_gl_backend() -> str:
         The backend name (``MUJOCO_GL``'s value when set).
 
     Raises:
-        RuntimeError: no backend works, or PyOpenGL is set to another platform.
+        RuntimeError: no backend works, the one ``MUJOCO_GL`` names does not, or PyOpenGL
+            is set to another platform.
     """
     from mujoco.rendering.classic import gl_context
 
     chosen = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if chosen in _GL_PACKAGES and not _backend_works(chosen):
+        raise RuntimeError(
+            f"MUJOCO_GL={chosen}: no {chosen} OpenGL context can be made here; install it "
+            f"(Debian: apt-get install {_GL_PACKAGES[chosen]}) or unset MUJOCO_GL to use "
+            "whichever off-screen backend works"
+        )
     if not chosen:
         chosen = next((b for b in GL_BACKENDS if _backend_works(b)), "")
         if not chosen:
@@ -347,6 +356,7 @@ def render_policy(
     limit = env.episode_length if max_steps is None else max_steps
     if limit < 1:
         raise ValueError(f"max_steps={max_steps} must be >= 1")
+    select_gl_backend()  # fail before the rollouts, not after them
     run = make_rollout(env, policy)
     plan = [g for g in range(env.num_goals) for _ in range(episodes)]
     keys = jax.random.split(jax.random.PRNGKey(seed), len(plan))

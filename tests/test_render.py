@@ -93,3 +93,17 @@ def test_cli_bad_input(argv, message, capsys):
 
 def test_parse_size():
     assert cli.parse_size("640x480") == (640, 480)
+
+
+def test_a_named_backend_that_cannot_work_is_refused_before_any_rollout(monkeypatch):
+    """MUJOCO_GL=osmesa without the library: a message naming it, not an OpenGL traceback."""
+    monkeypatch.setenv("MUJOCO_GL", "osmesa")
+    monkeypatch.setattr(render, "_backend_works", lambda backend: False)
+    monkeypatch.setattr(render, "make_rollout", lambda *a: pytest.fail("rolled out first"))
+    render.select_gl_backend.cache_clear()
+    try:
+        env = bipedrl.make_env("biped4", "front")
+        with pytest.raises(RuntimeError, match="MUJOCO_GL=osmesa.*libosmesa6"):
+            render.render_policy(env, fresh_policy(env), width=WIDTH, height=HEIGHT)
+    finally:
+        render.select_gl_backend.cache_clear()
