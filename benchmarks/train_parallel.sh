@@ -8,7 +8,9 @@
 # Each NAME gets OUT_DIR/NAME (the run directory), OUT_DIR/NAME.log (training progress) and
 # OUT_DIR/NAME.eval.json (`bipedrl eval --json` of its best parameters, EPISODES per goal).
 # Training stops with SIGINT after SECONDS (bipedrl saves `latest` and exits 130) unless its
-# step budget ends first. The GPU memory is split evenly between the runs.
+# step budget ends first. The GPU memory is split evenly between the runs. Last, OUT_DIR is
+# packed into OUT_DIR.tgz without the runs' `latest` checkpoints (the best ones stay), one
+# file that a device call can bring back whole (it returns at most 8 files).
 set -u
 out=$1 seconds=$2 episodes=$3
 shift 3
@@ -33,3 +35,5 @@ wait
 for name in "${names[@]}"; do
   echo "== $name"; tail -n 4 "$out/$name.log"; cat "$out/$name.eval.json"; echo
 done
+tar czf "$out.tgz" --exclude=latest -C "$(dirname "$out")" "$(basename "$out")"
+ls -l "$out.tgz"
