@@ -34,5 +34,7 @@ def test_shipped_biped4_front_reaches_its_goal_on_the_cpu(capsys):
     assert cli.main(["eval", "biped4/front", "--episodes", "16", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["episodes"] == 16 and out["task"] == "front"
-    assert out["success_rate"] > 0, "at least one of 16 episodes reaches the goal"
+    # docs/results.md: 99-100 % success and 0-1 % falls over 100-300 episodes on the CPU.
+    assert out["success_rate"] >= 14 / 16, "the shipped policy reaches its goal"
+    assert out["fall_rate"] <= 1 / 16
     assert out["mean_steps_to_goal"] > 0
