@@ -48,6 +48,12 @@ def _policy_arguments(
         help="also consult each state's left-right mirror image: the mean or the max of the "
         "two views' action values (default: %(default)s)",
     )
+    p.add_argument(
+        "--physics",
+        help="physics to run on instead of the policy's own, as FIELD=VALUE[,...] of "
+        "env.physics (e.g. substeps=10 or torso_contacts=1); unnamed fields take their "
+        "defaults, and mjcf is the MJCF's (default: the physics it was trained on)",
+    )
     p.add_argument("--seed", type=int, default=0, help=f"{seed_help} (default: %(default)s)")
 
 
@@ -234,16 +240,24 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _policy_and_env(args: argparse.Namespace) -> tuple[Policy, BipedEnv]:
-    """The policy named on the command line and its environment (``--task``/``--goals``)."""
+    """The policy named on the command line and its environment (``--task``, ``--goals``,
+    ``--physics``)."""
     from bipedrl import policy, training
+    from bipedrl.env_config import parse_physics
 
+    try:
+        physics = parse_physics(args.physics) if args.physics else None
+    except ValueError as e:
+        raise ValueError(f"--physics: {e}") from None
     pol = policy.load_policy(args.policy, stage=args.stage)
     if args.episodes < 1:
         raise ValueError(f"--episodes={args.episodes} must be >= 1")
     cfg = pol.config
     task = args.task or pol.task
     goals = parse_goals(args.goals) if args.goals else ()
-    env_cfg = dataclasses.replace(cfg.env, task=task, goals=goals)
+    env_cfg = dataclasses.replace(
+        cfg.env, task=task, goals=goals, physics=physics or cfg.env.physics
+    )
     stage = config_lib.StageConfig(task=env_cfg.task, total_steps=1)
     env = training.stage_env(dataclasses.replace(cfg, env=env_cfg), stage)
     if goals and env.task.survive:
@@ -315,6 +329,7 @@ def _eval(args: argparse.Namespace) -> int:
         "task": env.cfg.task,
         "goals": goals,
         "mirror": pol.mirror,
+        "physics": dataclasses.asdict(env.cfg.physics),
         **figures,
     }
     figures["episodes"] = int(figures["episodes"])

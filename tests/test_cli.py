@@ -56,10 +56,15 @@ def test_eval_prints_the_figures_as_json(tiny_run, capsys):
     assert out["mirror"] == "off"
 
 
-def test_eval_mirror_is_recorded_and_checked(tiny_run, capsys):
+def test_eval_mirror_and_physics_are_recorded_and_checked(tiny_run, capsys):
     capsys.readouterr()
-    assert cli.main(["eval", str(tiny_run), "--episodes", "1", "--mirror", "max", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["mirror"] == "max"
+    argv = ["eval", str(tiny_run), "--episodes", "1", "--mirror", "max", "--json"]
+    assert cli.main([*argv, "--physics", "torso_contacts=0,ls_iterations=2"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["mirror"] == "max"
+    assert out["physics"]["torso_contacts"] is False and out["physics"]["ls_iterations"] == 2
+    trained = json.loads((tiny_run / "config.json").read_text())["env"]["physics"]
+    assert trained["torso_contacts"] is True, "the run's own physics differs from the one asked"
     with pytest.raises(SystemExit) as e:
         cli.main(["eval", str(tiny_run), "--mirror", "sideways"])
     assert e.value.code == 2
@@ -79,6 +84,7 @@ def test_plot_writes_a_png(tiny_run, tmp_path):
         (["train", "--set", "dqn.nonsense=1"], "dqn.nonsense"),
         (["train", "--set", "novalue"], "novalue"),
         (["eval", "/nonexistent/run"], "no config.json"),
+        (["eval", "biped4/front", "--physics", "soles=round"], "--physics"),
     ],
 )
 def test_bad_input_exits_non_zero_with_a_clear_message(argv, message, capsys, tmp_path):
