@@ -31,8 +31,9 @@ import numpy as np
 from bipedrl import robots
 from bipedrl.env import BipedEnv
 
-#: Off-screen backends tried in order when ``MUJOCO_GL`` is not set.
-GL_BACKENDS: tuple[str, ...] = ("egl", "osmesa")
+#: Off-screen backends tried in order when ``MUJOCO_GL`` is not set, and the Debian package
+#: that provides each (for error messages).
+GL_BACKENDS: dict[str, str] = {"egl": "libegl1", "osmesa": "libosmesa6"}
 #: Frames per second of a real-time video (one frame per 0.1 s action).
 FPS = round(1.0 / robots.ACTION_SECONDS)
 #: Most trail dots drawn per frame (older positions are thinned out).
@@ -40,8 +41,6 @@ MAX_TRAIL = 150
 
 _GOAL_RGBA = np.array([0.1, 0.8, 0.2, 0.6], np.float32)
 _TRAIL_RGBA = np.array([0.9, 0.5, 0.1, 0.9], np.float32)
-#: The Debian packages that provide each off-screen backend (for error messages).
-_GL_PACKAGES = {"egl": "libegl1", "osmesa": "libosmesa6"}
 _PROBE = "import mujoco; c = mujoco.GLContext(8, 8); c.make_current(); c.free()"
 
 
@@ -104,10 +103,10 @@ def select_gl_backend() -> str:
     from mujoco.rendering.classic import gl_context
 
     chosen = os.environ.get("MUJOCO_GL", "").strip().lower()
-    if chosen in _GL_PACKAGES and not _backend_works(chosen):
+    if chosen in GL_BACKENDS and not _backend_works(chosen):
         raise RuntimeError(
             f"MUJOCO_GL={chosen}: no {chosen} OpenGL context can be made here; install it "
-            f"(Debian: apt-get install {_GL_PACKAGES[chosen]}) or unset MUJOCO_GL to use "
+            f"(Debian: apt-get install {GL_BACKENDS[chosen]}) or unset MUJOCO_GL to use "
             "whichever off-screen backend works"
         )
     if not chosen:
@@ -115,7 +114,7 @@ def select_gl_backend() -> str:
         if not chosen:
             raise RuntimeError(
                 "no off-screen OpenGL found: install EGL or OSMesa (Debian: apt-get install "
-                "libegl1 libosmesa6) or set MUJOCO_GL"
+                f"{' '.join(GL_BACKENDS.values())}) or set MUJOCO_GL"
             )
         # MuJoCo read MUJOCO_GL when first imported; later imports and children read it too.
         os.environ["MUJOCO_GL"] = chosen
