@@ -177,9 +177,10 @@ class LoopConfig:
 class StageConfig:
     """One generation of the paper's curriculum.
 
-    The first stage learns from scratch with epsilon-greedy exploration. Every later stage
-    has a teacher, the best greedy policy of the stage before it, which acts (plus
-    ``teacher_epsilon`` random actions) while a new network learns off-policy.
+    The first stage learns from scratch with epsilon-greedy exploration, or from
+    ``TrainConfig.teacher`` where one is named. Every later stage has a teacher, the best
+    greedy policy of the stage before it, which acts (plus ``teacher_epsilon`` random
+    actions) while a new network learns off-policy.
 
     Attributes:
         task: the stage's task, one of :data:`bipedrl.env_config.TASK_NAMES`; it replaces
@@ -187,7 +188,7 @@ class StageConfig:
         total_steps: transitions the stage trains for.
         teacher_epsilon: probability of a uniformly random action instead of the teacher's.
         init_from_teacher: start the new network from the teacher's parameters instead of a
-            fresh initialisation (not allowed on the first stage, which has no teacher).
+            fresh initialisation (on the first stage only with ``TrainConfig.teacher``).
         handover_steps: 0: the teacher acts for the whole stage; otherwise the learner's own
             epsilon-greedy policy acts after this many transitions of the stage.
     """
@@ -219,6 +220,11 @@ class TrainConfig:
         loop: the training loop.
         stages: the curriculum; empty means one stage learning ``env.task`` from scratch for
             ``loop.total_steps`` (see :meth:`stage_plan`).
+        teacher: a shipped policy's name (``"biped4/front"``) or a run directory whose best
+            greedy policy teaches the first stage as the stage before it would teach a later
+            one: a generation that starts from a saved one. It must have this run's robot,
+            observation and network (``dqn.hidden``, ``dqn.head``, ``dqn.layer_norm``); it is
+            loaded when the first stage starts. ``""``: the first stage has no teacher.
     """
 
     env: EnvConfig = dataclasses.field(default_factory=EnvConfig)
@@ -226,6 +232,7 @@ class TrainConfig:
     replay: ReplayConfig = dataclasses.field(default_factory=ReplayConfig)
     loop: LoopConfig = dataclasses.field(default_factory=LoopConfig)
     stages: tuple[StageConfig, ...] = ()
+    teacher: str = ""
 
     def __post_init__(self) -> None:
         for name, kind in (
@@ -264,8 +271,13 @@ class TrainConfig:
                     f"{where}={stage.total_steps} must be >= loop.num_envs * loop.chunk_steps "
                     f"= {chunk} (one chunk)"
                 )
-        if self.stages and self.stages[0].init_from_teacher:
-            raise ValueError("stages[0].init_from_teacher=True is not allowed: it has no teacher")
+        if not isinstance(self.teacher, str):
+            raise ValueError(f"teacher={self.teacher!r} must be a policy name or a run directory")
+        if self.stages and self.stages[0].init_from_teacher and not self.teacher:
+            raise ValueError(
+                "stages[0].init_from_teacher=True needs teacher=POLICY: the first stage has no "
+                "stage before it to learn from"
+            )
 
     def stage_plan(self) -> tuple[StageConfig, ...]:
         """The stages to run: ``stages``, or the single from-scratch stage it defaults to."""

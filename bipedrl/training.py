@@ -32,7 +32,7 @@ from bipedrl import checkpoint, distributed, dqn, evaluate, replay, symmetry
 from bipedrl import config as config_lib
 from bipedrl.config import StageConfig, TrainConfig
 from bipedrl.env import make_env
-from bipedrl.policy import write_env_spec
+from bipedrl.policy import load_policy, resolve, write_env_spec
 from bipedrl.runlog import RunLogger
 
 
@@ -429,6 +429,8 @@ def train(
 
     Raises:
         RunError: an unusable run directory (see :func:`prepare_run_dir`).
+        ValueError: a ``cfg.teacher`` that cannot teach the run (see :func:`check_teacher`),
+            refused before the run directory is touched.
         NonFiniteError: a non-finite loss or parameters; the checkpoints are left as they were.
         KeyboardInterrupt: Ctrl-C or SIGTERM (in the main thread); ``latest`` then holds the
             last completed chunk, and ``resume`` continues from it.
@@ -436,6 +438,7 @@ def train(
     mesh = distributed.make_mesh()
     if cfg is not None:
         distributed.check_divisible(cfg.loop.num_envs, cfg.dqn.batch_size, mesh.size)
+        check_teacher(cfg)  # before the run directory is touched
     cfg, run_dir = prepare_run_dir(cfg, workdir, resume, overwrite)
     root = jax.random.PRNGKey(cfg.loop.seed)
     results: list[StageResult] = []
@@ -488,9 +491,13 @@ def _train_stage(
         if done_marker.is_file():
             params, best = ckpt.restore_best(state.learner.params.online)
             return StageResult(index, stage.task, path, best), params
+        if index == 0 and cfg.teacher:
+            teacher_params = _teacher_params(cfg, env, state.learner.params.online)
         if teacher_params is not None and stage.init_from_teacher:
+            # Copies: the chunk donates its state, and the teacher's own buffers act beside it.
             start = dqn.OnlineAndTarget(
-                online=teacher_params, target=jax.tree.map(jnp.copy, teacher_params)
+                online=jax.tree.map(jnp.copy, teacher_params),
+                target=jax.tree.map(jnp.copy, teacher_params),
             )
             state = state.replace(learner=state.learner.replace(params=start))
         state, evals, best_score = _resume(ckpt, state)
@@ -567,6 +574,52 @@ def _train_stage(
         return StageResult(index, stage.task, path, best), params
     finally:
         ckpt.close()
+
+
+def check_teacher(cfg: TrainConfig) -> None:
+    """Refuse a ``cfg.teacher`` that is missing or cannot teach ``cfg`` (``""`` passes).
+
+    Raises:
+        ValueError: no such policy or run, or one of another robot, observation or network.
+    """
+    if not cfg.teacher:
+        return
+    try:
+        theirs = checkpoint.read_config(resolve(cfg.teacher))
+    except checkpoint.CheckpointError as e:
+        raise ValueError(f"teacher={cfg.teacher!r}: {e}") from e
+    fields = {
+        "env.robot": lambda c: c.env.robot,
+        "env.observation": lambda c: c.env.observation,
+        "dqn.hidden": lambda c: c.dqn.hidden,
+        "dqn.head": lambda c: c.dqn.head,
+        "dqn.layer_norm": lambda c: c.dqn.layer_norm,
+    }
+    differ = [
+        f"{name} {get(theirs)!r} (this run: {get(cfg)!r})"
+        for name, get in fields.items()
+        if get(theirs) != get(cfg)
+    ]
+    if differ:
+        raise ValueError(f"teacher={cfg.teacher!r} cannot teach this run: its " + ", ".join(differ))
+
+
+def _teacher_params(cfg: TrainConfig, env: Env, like: Any) -> Any:
+    """The best parameters of ``cfg.teacher``, laid out (sharded) like ``like``.
+
+    Raises:
+        CheckpointError: no best checkpoint in the teacher's run.
+        ValueError: see :func:`check_teacher`; or an environment the teacher does not fit.
+    """
+    check_teacher(cfg)
+    teacher = load_policy(cfg.teacher, env=env)
+    # Built piece by piece from host copies, so that the same call serves a mesh that spans
+    # several processes (each holds the same teacher).
+    return jax.tree.map(
+        lambda t, x: jax.make_array_from_callback(x.shape, x.sharding, np.asarray(t).__getitem__),
+        teacher.params,
+        like,
+    )
 
 
 def _scalar(v: Any) -> Any:

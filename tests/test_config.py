@@ -70,6 +70,7 @@ from bipedrl.env_config import EnvConfig
             lambda: TrainConfig(stages=(StageConfig("front", 10**6, init_from_teacher=True),)),
             "stages[0].init_from_teacher",
         ),
+        (lambda: TrainConfig(teacher=3), "teacher"),
     ],
 )
 def test_every_validation_names_its_field(build, field):

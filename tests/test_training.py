@@ -202,6 +202,48 @@ def test_generation_learns_from_its_teacher(chain_run, tmp_path):
     assert (tmp_path / "gen" / "stage1-three" / "best").is_dir()
 
 
+def test_a_saved_policy_teaches_the_first_stage(chain_run, tmp_path):
+    """``teacher`` makes a saved run act in the first stage and, with ``init_from_teacher``,
+    start its network; with a vanishing learning rate the new best is the teacher itself."""
+    teacher_dir, _ = chain_run
+    base = _cfg()
+    cfg = config.TrainConfig(
+        dqn=dataclasses.replace(base.dqn, learning_rate=1e-12),
+        replay=base.replay,
+        loop=dataclasses.replace(base.loop, eval_every=400),
+        stages=(config.StageConfig("front", 400, teacher_epsilon=0.0, init_from_teacher=True),),
+        teacher=str(teacher_dir),
+    )
+    results = training.train(cfg, tmp_path / "taught", env=ChainEnv(CHAIN), progress=False)
+    assert results[0].best["eval/success_rate"] == 1.0
+    # The greedy teacher walks the chain from the first step: every episode ends at the goal.
+    row = _rows(tmp_path / "taught")[0]
+    assert row["train/ended"] > 0 and row["train/ended_success"] == row["train/ended"]
+    learned = load_policy(tmp_path / "taught").params
+    same = jax.tree.map(
+        lambda a, b: np.allclose(a, b, rtol=0, atol=1e-9), learned, load_policy(teacher_dir).params
+    )
+    assert all(jax.tree.leaves(same))
+
+
+@pytest.mark.parametrize("teacher", ["other network", "missing"])
+def test_a_bad_teacher_is_refused_before_the_run_directory_is_touched(chain_run, tmp_path, teacher):
+    run_dir = tmp_path / "kept"
+    run_dir.mkdir()
+    (run_dir / "config.json").write_text("{}")  # stands for a run that --overwrite would replace
+    name = str(chain_run[0]) if teacher == "other network" else str(tmp_path / "nowhere")
+    cfg = dataclasses.replace(
+        _cfg(), dqn=dataclasses.replace(_cfg().dqn, hidden=(16,)), teacher=name
+    )
+    message = {
+        "other network": r"teacher=.*dqn.hidden \(32, 32\) \(this run: \(16,\)\)",
+        "missing": r"teacher=.*nowhere.*neither a run directory",
+    }[teacher]
+    with pytest.raises(ValueError, match=message):
+        training.train(cfg, run_dir, env=ChainEnv(CHAIN), overwrite=True, progress=False)
+    assert (run_dir / "config.json").read_text() == "{}"
+
+
 def test_resume_continues_after_an_interruption(tmp_path, monkeypatch):
     cfg = _cfg(total=6000)
     run_dir = tmp_path / "run"
