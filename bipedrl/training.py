@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import operator
 import pathlib
 import shutil
 import signal
@@ -439,7 +440,10 @@ def train(
     if cfg is not None:
         distributed.check_divisible(cfg.loop.num_envs, cfg.dqn.batch_size, mesh.size)
         check_teacher(cfg)  # before the run directory is touched
+    saved_only = cfg is None
     cfg, run_dir = prepare_run_dir(cfg, workdir, resume, overwrite)
+    if saved_only:
+        check_teacher(cfg)
     root = jax.random.PRNGKey(cfg.loop.seed)
     results: list[StageResult] = []
     teacher_params = None
@@ -588,30 +592,25 @@ def check_teacher(cfg: TrainConfig) -> None:
         theirs = checkpoint.read_config(resolve(cfg.teacher))
     except checkpoint.CheckpointError as e:
         raise ValueError(f"teacher={cfg.teacher!r}: {e}") from e
-    fields = {
-        "env.robot": lambda c: c.env.robot,
-        "env.observation": lambda c: c.env.observation,
-        "dqn.hidden": lambda c: c.dqn.hidden,
-        "dqn.head": lambda c: c.dqn.head,
-        "dqn.layer_norm": lambda c: c.dqn.layer_norm,
-    }
+    fields = ("env.robot", "env.observation", "dqn.hidden", "dqn.head", "dqn.layer_norm")
+    get = {name: operator.attrgetter(name) for name in fields}
     differ = [
-        f"{name} {get(theirs)!r} (this run: {get(cfg)!r})"
-        for name, get in fields.items()
-        if get(theirs) != get(cfg)
+        f"{name} {get[name](theirs)!r} (this run: {get[name](cfg)!r})"
+        for name in fields
+        if get[name](theirs) != get[name](cfg)
     ]
     if differ:
         raise ValueError(f"teacher={cfg.teacher!r} cannot teach this run: its " + ", ".join(differ))
 
 
 def _teacher_params(cfg: TrainConfig, env: Env, like: Any) -> Any:
-    """The best parameters of ``cfg.teacher``, laid out (sharded) like ``like``.
+    """The best parameters of ``cfg.teacher`` (passed by :func:`check_teacher`), laid out
+    (sharded) like ``like``.
 
     Raises:
         CheckpointError: no best checkpoint in the teacher's run.
-        ValueError: see :func:`check_teacher`; or an environment the teacher does not fit.
+        ValueError: an environment the teacher does not fit.
     """
-    check_teacher(cfg)
     teacher = load_policy(cfg.teacher, env=env)
     # Built piece by piece from host copies, so that the same call serves a mesh that spans
     # several processes (each holds the same teacher).
