@@ -46,7 +46,8 @@ def _policy_arguments(
         choices=Q_RULES,
         default="off",
         help="also consult each state's left-right mirror image: the mean or the max of the "
-        "two views' action values (default: %(default)s)",
+        "two views' action values, or right / left: act as the mirror image whenever the goal "
+        "is on the other side (default: %(default)s)",
     )
     p.add_argument(
         "--physics",

@@ -34,7 +34,8 @@ class Policy:
         meta: the evaluation metrics saved with the parameters.
         mirror: how the policy also consults the left-right mirror image of each state
             (:data:`bipedrl.symmetry.Q_RULES`; :func:`bipedrl.symmetry.symmetric_q`): ``off``
-            (the network alone), ``mean`` or ``max``.
+            (the network alone), ``mean`` or ``max`` of the two views, or ``right`` / ``left``
+            (the view that puts the goal on that side).
     """
 
     params: Any

@@ -300,8 +300,26 @@ def mirror_batch(batch: replay.Batch, key: jax.Array, m: Mirror) -> replay.Batch
     )
 
 
-#: How :func:`symmetric_q` combines a state's values with its mirror image's.
-Q_RULES = ("off", "mean", "max")
+#: How :func:`symmetric_q` combines a state's values with its mirror image's: not at all
+#: (``off``), their ``mean`` or ``max``, or by the goal's side (``right``, ``left``).
+Q_RULES = ("off", "mean", "max", "right", "left")
+
+
+def goal_side(obs: jax.Array, motors: int) -> jax.Array:
+    """Which side of the robot the goal lies on, from the binary state's goal angle.
+
+    Args:
+        obs: ``(..., D)`` binary or rich observations of a ``motors``-motor biped.
+        motors: the robot's motors.
+
+    Returns:
+        int32 ``(...)``: +1 where the goal's bearing (or, once reached, its heading error) is
+        to the left (0° < angle < 180°, counter-clockwise), -1 to the right, 0 dead ahead or
+        behind (0° or 180°).
+    """
+    lo, hi = encoding.offsets(motors)["angle_away_from_goal_flag"]
+    angle = encoding.from_binary(obs[..., lo:hi])
+    return jnp.where((angle == 0) | (angle == 180), 0, jnp.where(angle < 180, 1, -1))
 
 
 def symmetric_q(
@@ -312,10 +330,16 @@ def symmetric_q(
     ``Q'(s, a)`` combines ``Q(s, a)`` with ``Q(mirror(s), mirror(a))``, the value the network
     gives the same move seen from the other side: their ``mean``, or their ``max`` (which
     lets a policy that learned to turn one way only turn the other way by acting as if it
-    were its mirror image). ``off`` returns ``q_values`` itself. Either rule makes the greedy
-    policy mirror-equivariant, except at states that are their own mirror image (a robot
-    standing still before a 180° turn), where an action and its mirror tie and the lower
-    index wins.
+    were its mirror image). Either rule makes the greedy policy mirror-equivariant, except at
+    states that are their own mirror image (a robot standing still before a 180° turn), where
+    an action and its mirror tie and the lower index wins.
+
+    ``right`` and ``left`` choose one view instead of blending them: the mirror image's
+    values wherever the goal lies on the other side (:func:`goal_side`), the state's own
+    elsewhere, so the network always sees its goal on the right (or the left) or straight
+    ahead or behind. A policy that learned one side well then serves both, and unlike ``max``
+    it keeps one view through a turn: turning towards the goal moves the goal's bearing away
+    from 180°, never across it. ``off`` returns ``q_values`` itself.
 
     Args:
         q_values: ``(params, obs (B, D)) -> (B, 3**M)``, e.g. ``Learner.q_values``.
@@ -329,6 +353,15 @@ def symmetric_q(
     if rule == "off":
         return q_values
     table = jnp.asarray(m.actions)
+    if rule in ("right", "left"):
+        other = 1 if rule == "right" else -1
+
+        def one_side(params: Any, obs: jax.Array) -> jax.Array:
+            flip = goal_side(obs, len(m.partner)) == other
+            mirrored = q_values(params, mirror_obs(obs, m))[:, table]
+            return jnp.where(flip[:, None], mirrored, q_values(params, obs))
+
+        return one_side
     combine = jnp.maximum if rule == "max" else lambda a, b: 0.5 * (a + b)
 
     def q(params: Any, obs: jax.Array) -> jax.Array:

@@ -248,21 +248,32 @@ def turn_states(compiled4):
     return jnp.concatenate(seen)
 
 
-@pytest.mark.parametrize("rule", ["mean", "max"])
+@pytest.mark.parametrize("rule", ["mean", "max", "right"])
 def test_a_mirrored_policy_acts_as_its_own_mirror_image(turn_states, rule):
-    """With ``mean`` or ``max`` the policy is equivariant: mirror the state, and it plays the
-    mirrored action (jitted, as ``bipedrl render`` runs it). The shipped turn policy alone is
-    not (it turns right only)."""
+    """With ``mean``, ``max`` or ``right`` the policy is equivariant: mirror the state, and it
+    plays the mirrored action (jitted, as ``bipedrl render`` runs it); ``right`` wherever the
+    goal is off the robot's axis. The shipped turn policy alone is not (it turns right only)."""
     m = _mirror("biped4")
     plain = bipedrl.load_policy("biped4/turn")
     sym = jax.jit(dataclasses.replace(plain, mirror=rule))  # builds its mirror while tracing
     flipped = symmetry.mirror_obs(turn_states, m)
     # A state that is its own mirror image ties an action with its mirror (lower index wins).
     asym = np.asarray((flipped != turn_states).any(axis=1))
+    if rule == "right":
+        asym = asym & (np.asarray(symmetry.goal_side(turn_states, 4)) != 0)
     assert asym.sum() > 40
     acts, acts_flipped = np.asarray(sym(turn_states)), np.asarray(sym(flipped))
     np.testing.assert_array_equal(acts_flipped[asym], m.actions[acts][asym])
     assert (np.asarray(plain(flipped)) != m.actions[np.asarray(plain(turn_states))]).any()
+
+
+def test_goal_side_reads_the_goal_angle_flag():
+    o = encoding.offsets(4)["angle_away_from_goal_flag"]
+    obs = np.zeros((5, encoding.size(4)), np.int8)
+    obs[:, o[0] : o[1]] = np.asarray(encoding.binary(jnp.asarray([0, 1, 179, 180, 359]), 9))
+    np.testing.assert_array_equal(symmetry.goal_side(jnp.asarray(obs), 4), [0, 1, 1, 0, -1])
+    flipped = symmetry.mirror_obs(jnp.asarray(obs), _mirror("biped4"))
+    np.testing.assert_array_equal(symmetry.goal_side(flipped, 4), [0, -1, -1, 0, 1])
 
 
 def test_symmetric_q_combines_the_two_views(turn_states):
@@ -280,6 +291,14 @@ def test_symmetric_q_combines_the_two_views(turn_states):
         0.5 * (q(None, turn_states) + mirrored),
         rtol=1e-6,
     )
+    side = np.asarray(symmetry.goal_side(turn_states, 4))
+    assert (side == 1).any() and (side == -1).any()
+    for rule, other in (("right", 1), ("left", -1)):
+        np.testing.assert_allclose(
+            symmetry.symmetric_q(q, m, rule)(None, turn_states),
+            np.where((side == other)[:, None], mirrored, q(None, turn_states)),
+            rtol=1e-6,
+        )
     assert symmetry.symmetric_q(q, m, "off") is q
     with pytest.raises(ValueError, match="mirror rule='both' is not allowed"):
         symmetry.symmetric_q(q, m, "both")
