@@ -357,9 +357,11 @@ def symmetric_q(
         other = 1 if rule == "right" else -1
 
         def one_side(params: Any, obs: jax.Array) -> jax.Array:
-            flip = goal_side(obs, len(m.partner)) == other
-            mirrored = q_values(params, mirror_obs(obs, m))[:, table]
-            return jnp.where(flip[:, None], mirrored, q_values(params, obs))
+            # One network pass: each row sees its chosen view, and mirrored rows' values are
+            # mapped back onto this side's actions.
+            flip = (goal_side(obs, len(m.partner)) == other)[:, None]
+            q = q_values(params, jnp.where(flip, mirror_obs(obs, m), obs))
+            return jnp.where(flip, q[:, table], q)
 
         return one_side
     combine = jnp.maximum if rule == "max" else lambda a, b: 0.5 * (a + b)

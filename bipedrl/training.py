@@ -593,12 +593,10 @@ def check_teacher(cfg: TrainConfig) -> None:
     except checkpoint.CheckpointError as e:
         raise ValueError(f"teacher={cfg.teacher!r}: {e}") from e
     fields = ("env.robot", "env.observation", "dqn.hidden", "dqn.head", "dqn.layer_norm")
-    get = {name: operator.attrgetter(name) for name in fields}
-    differ = [
-        f"{name} {get[name](theirs)!r} (this run: {get[name](cfg)!r})"
-        for name in fields
-        if get[name](theirs) != get[name](cfg)
+    values = [
+        (name, operator.attrgetter(name)(theirs), operator.attrgetter(name)(cfg)) for name in fields
     ]
+    differ = [f"{name} {t!r} (this run: {c!r})" for name, t, c in values if t != c]
     if differ:
         raise ValueError(f"teacher={cfg.teacher!r} cannot teach this run: its " + ", ".join(differ))
 
