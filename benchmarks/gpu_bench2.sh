@@ -16,15 +16,7 @@ out=$1 budget=${2:-570}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 
-# part LIMIT NAME COMMAND...: run COMMAND under min(LIMIT, time left), its output in NAME.txt.
-part() {
-  local limit=$1 name=$2 left=$((budget - SECONDS))
-  shift 2
-  [ "$left" -lt "$limit" ] && limit=$left
-  if [ "$limit" -lt 20 ]; then echo "skipped $name: ${left}s left" | tee "$out/$name.txt"; return; fi
-  echo "== $name (limit ${limit}s, at ${SECONDS}s)"
-  timeout "$limit" "$@" 2>&1 | tee "$out/$name.txt"
-}
+. "$(dirname "$0")/part.sh"
 
 part 90 bench_env_fast python3 benchmarks/env_throughput.py --envs 65536 --repeats 2 \
   --physics ls_iterations=2,torso_contacts=0 --out "$out/bench_env_fast.json"

@@ -19,15 +19,7 @@ mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 fast=ls_iterations=2,torso_contacts=0
 
-# part LIMIT NAME COMMAND...: run COMMAND under min(LIMIT, time left), its output in NAME.txt.
-part() {
-  local limit=$1 name=$2 left=$((budget - SECONDS))
-  shift 2
-  [ "$left" -lt "$limit" ] && limit=$left
-  if [ "$limit" -lt 20 ]; then echo "skipped $name: ${left}s left" | tee "$out/$name.txt"; return; fi
-  echo "== $name (limit ${limit}s, at ${SECONDS}s)"
-  timeout "$limit" "$@" 2>&1 | tee "$out/$name.txt"
-}
+. "$(dirname "$0")/part.sh"
 
 part 170 bench_env_peak python3 benchmarks/env_throughput.py --envs 32768 65536 98304 \
   --repeats 2 --physics "$fast" --out "$out/bench_env_peak.json"
