@@ -4,9 +4,12 @@
 #   1. the environment with the fast physics (2 line-search iterations, no torso contacts)
 #      around its peak (32,768, 65,536 and 98,304 robots), both robots, against the C engine
 #      on the same model: where the best env count lies for the 10x goal;
-#   2. XLA's command buffers (CUDA graphs) for the solver's while loops, on and off, biped4 at
-#      65,536 robots with the fast physics: the loops' per-iteration launches and host syncs
-#      are what the line-search count moved (1.31x for 6 -> 2 iterations);
+#   2. XLA's command buffers (CUDA graphs), off and on with WHILE and CONDITIONAL, biped4 at
+#      65,536 robots with the fast physics (part 1 has its row at XLA's default flags). Under
+#      vmap every line-search step runs for every robot (MJX's scan of lax.cond becomes a
+#      select), and each Newton step of the solver's while_loop reads its predicate back on
+#      the host; graphs would cut those loops' small-kernel launches, which the line-search
+#      count moved (1.31x for 6 -> 2 iterations);
 #   3. the training loop's sweep of env counts, biped4 at 4,096 and 65,536 robots;
 #   4. biped6 at 131,072 robots with the fast physics (shorter timed runs).
 # Each part gets its own timeout, cut to what is left of $2 seconds (default 570) and skipped
