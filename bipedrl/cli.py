@@ -35,7 +35,8 @@ def _policy_arguments(
     p.add_argument(
         "--goals",
         help="goals \"x,y,heading_deg;...\" (metres, degrees) replacing the task's; the task's "
-        "success rule stays (front, far, side, three: heading not checked; --task custom: checked)",
+        "success rule stays (front, far, side, three: heading not checked; --task custom: checked)"
+        "; default: the goals the policy trained on (its env.goals, else its task's)",
     )
     p.add_argument(
         "--episodes", type=int, default=episodes, help="episodes per goal (default: %(default)s)"
@@ -255,13 +256,17 @@ def _policy_and_env(args: argparse.Namespace) -> tuple[Policy, BipedEnv]:
         raise ValueError(f"--episodes={args.episodes} must be >= 1")
     cfg = pol.config
     task = args.task or pol.task
-    goals = parse_goals(args.goals) if args.goals else ()
+    given = parse_goals(args.goals) if args.goals else ()
+    # Without --goals a policy keeps the goals its stage trained on (env.goals, which apply
+    # to the stages of env.task: training.stage_env); another --task takes its own goals.
+    own = cfg.env.goals if task == pol.task == cfg.env.task else ()
+    goals = given or own
     env_cfg = dataclasses.replace(
         cfg.env, task=task, goals=goals, physics=physics or cfg.env.physics
     )
     stage = config_lib.StageConfig(task=env_cfg.task, total_steps=1)
     env = training.stage_env(dataclasses.replace(cfg, env=env_cfg), stage)
-    if goals and env.task.survive:
+    if given and env.task.survive:
         raise ValueError(
             f"--goals: task {task} has no goal to replace (success is lasting the episode); "
             "pass --task custom to reach these goals"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -121,6 +122,24 @@ def test_goals_replace_the_tasks_goals_and_keep_its_success_rule(
     _, env = cli._policy_and_env(args)
     np.testing.assert_allclose(env.task.goals, goals, atol=1e-6)
     assert env.task.check_heading is heading_checked
+
+
+@pytest.mark.parametrize(
+    ("extra", "goals"),
+    [
+        ([], [[0.4, 0.1, 0.0]]),
+        (["--goals", "0.3,0,0"], [[0.3, 0.0, 0.0]]),
+        (["--task", "far"], [[1.0, 0.0, 0.0]]),
+    ],
+)
+def test_a_run_trained_on_its_own_goals_is_evaluated_on_them(tiny_run, tmp_path, extra, goals):
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    cfg = json.loads((run / "config.json").read_text())
+    cfg["env"]["goals"] = [[0.4, 0.1, 0.0]]
+    (run / "config.json").write_text(json.dumps(cfg))
+    _, env = cli._policy_and_env(cli._parser().parse_args(["eval", str(run), *extra]))
+    np.testing.assert_allclose(env.task.goals, goals, atol=1e-6)
 
 
 def test_goals_for_a_task_without_goals_are_refused(tiny_run, capsys):
