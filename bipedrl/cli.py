@@ -256,17 +256,16 @@ def _policy_and_env(args: argparse.Namespace) -> tuple[Policy, BipedEnv]:
         raise ValueError(f"--episodes={args.episodes} must be >= 1")
     cfg = pol.config
     task = args.task or pol.task
-    given = parse_goals(args.goals) if args.goals else ()
-    # Without --goals a policy keeps the goals its stage trained on (env.goals, which apply
-    # to the stages of env.task: training.stage_env); another --task takes its own goals.
-    own = cfg.env.goals if task == pol.task == cfg.env.task else ()
-    goals = given or own
-    env_cfg = dataclasses.replace(
-        cfg.env, task=task, goals=goals, physics=physics or cfg.env.physics
-    )
-    stage = config_lib.StageConfig(task=env_cfg.task, total_steps=1)
+    if args.goals:
+        env_cfg = dataclasses.replace(cfg.env, task=task, goals=parse_goals(args.goals))
+    elif task != pol.task:
+        env_cfg = dataclasses.replace(cfg.env, task=task, goals=())
+    else:  # the policy's own stage: training.stage_env gives it the goals it trained on
+        env_cfg = cfg.env
+    env_cfg = dataclasses.replace(env_cfg, physics=physics or cfg.env.physics)
+    stage = config_lib.StageConfig(task=task, total_steps=1)
     env = training.stage_env(dataclasses.replace(cfg, env=env_cfg), stage)
-    if given and env.task.survive:
+    if args.goals and env.task.survive:
         raise ValueError(
             f"--goals: task {task} has no goal to replace (success is lasting the episode); "
             "pass --task custom to reach these goals"
