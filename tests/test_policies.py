@@ -22,9 +22,9 @@ def test_both_robots_ship_a_front_policy():
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_policy_loads_by_name_and_matches_its_robot(name):
     robot, task = name.split("/")
-    trained = json.loads((POLICIES_DIR / name / "config.json").read_text())["env"]
-    env = bipedrl.make_env(robot, task, observation=trained["observation"])
-    policy = bipedrl.load_policy(name, env=env)
+    policy = bipedrl.load_policy(name)
+    env = bipedrl.make_env(robot, task, observation=policy.config.env.observation)
+    policy.check_env(env)
     assert policy.task == task and policy.config.env.robot == robot
     figures = json.loads((POLICIES_DIR / name / "eval.json").read_text())
     assert figures["eval_cpu"]["episodes"] == 100 * env.num_goals
