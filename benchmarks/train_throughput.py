@@ -39,11 +39,16 @@ def _peak_bytes() -> int | None:
 
 
 def train_config(
-    robot: str, num_envs: int, quick: bool, chunk_steps: int | None = None
+    robot: str,
+    num_envs: int,
+    quick: bool,
+    chunk_steps: int | None = None,
+    observation: str = "binary",
 ) -> config.TrainConfig:
     """The ``gpu`` preset reduced to ``front`` at ``num_envs`` (tiny with ``quick``).
 
-    ``chunk_steps`` (default: the preset's) sets the control steps per jitted chunk. The
+    ``chunk_steps`` (default: the preset's) sets the control steps per jitted chunk and
+    ``observation`` the ``env.observation`` (``binary`` or ``rich``). The
     evaluation interval grows to one chunk where the preset's is shorter, since evaluations
     happen between chunks (the benchmark times chunks only).
     """
@@ -52,6 +57,7 @@ def train_config(
     every = max(cfg.loop.eval_every, num_envs * steps)
     sets = [
         f"env.robot={robot}",
+        f"env.observation={observation}",
         f"loop.num_envs={num_envs}",
         f"loop.chunk_steps={steps}",
         f"loop.eval_every={every}",
@@ -68,10 +74,15 @@ def train_config(
 
 
 def bench_train(
-    robot: str, num_envs: int, chunks: int, quick: bool, chunk_steps: int | None = None
+    robot: str,
+    num_envs: int,
+    chunks: int,
+    quick: bool,
+    chunk_steps: int | None = None,
+    observation: str = "binary",
 ) -> dict:
     """Compile and time the training chunk at ``num_envs`` environments."""
-    cfg = train_config(robot, num_envs, quick, chunk_steps)
+    cfg = train_config(robot, num_envs, quick, chunk_steps, observation)
     stage = cfg.stage_plan()[0]
     env = training.stage_env(cfg, stage)
     mesh = distributed.make_mesh()
@@ -98,6 +109,7 @@ def bench_train(
     updates = chunks * cfg.loop.chunk_steps * cfg.dqn.updates_per_step
     return {
         "robot": robot,
+        "observation": observation,
         "num_envs": num_envs,
         "devices": mesh.size,
         "batch_size": cfg.dqn.batch_size,
@@ -114,12 +126,14 @@ def bench_train(
     }
 
 
-def bench_host_dqn(robot: str, steps: int, batch_size: int, train_every: int) -> dict:
+def bench_host_dqn(
+    robot: str, steps: int, batch_size: int, train_every: int, observation: str = "binary"
+) -> dict:
     """CleanRL's pattern: a CPU environment, a host buffer, a jitted device update."""
     cfg = config.preset("gpu").dqn
     cpu = jax.devices("cpu")[0]
     with jax.default_device(cpu):
-        env = BipedGymEnv(robot, "front")
+        env = BipedGymEnv(robot, "front", observation=observation)
         obs, _ = env.reset(seed=0)
     learner = dqn.make_learner(cfg, env.env.num_actions, env.env.motors)
     update = jax.jit(learner.update)
@@ -173,6 +187,7 @@ def bench_host_dqn(robot: str, steps: int, batch_size: int, train_every: int) ->
     seconds = time.perf_counter() - t
     return {
         "robot": robot,
+        "observation": observation,
         "host_env_steps_per_s": steps / seconds,
         "host_updates_per_s": updates / seconds,
         "host_batch_size": batch_size,
@@ -187,12 +202,20 @@ def run(args: argparse.Namespace) -> dict:
         args.envs, args.chunks, args.host_steps, args.actions = [4], 1, 20, 2
     rows, env_only, host = [], [], []
     for robot in args.robots:
-        host.append(bench_host_dqn(robot, args.host_steps, 128, args.host_train_every))
+        host.append(
+            bench_host_dqn(robot, args.host_steps, 128, args.host_train_every, args.observation)
+        )
         print(json.dumps(host[-1]), flush=True)
         for n in args.envs:
             try:
-                rows.append(bench_train(robot, n, args.chunks, args.quick, args.chunk_steps))
-                env_only.append(bench_mjx(robot, n, args.actions, repeats=2))
+                rows.append(
+                    bench_train(
+                        robot, n, args.chunks, args.quick, args.chunk_steps, args.observation
+                    )
+                )
+                env_only.append(
+                    bench_mjx(robot, n, args.actions, repeats=2, observation=args.observation)
+                )
             except Exception as e:  # out of device memory at the largest counts
                 print(f"{robot} n={n}: {type(e).__name__}: {str(e)[:200]}")
                 break
@@ -235,6 +258,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument("--chunks", type=int, default=2, help="timed chunks per env count")
     p.add_argument(
         "--chunk-steps", type=int, help="control steps per jitted chunk (default: the preset's)"
+    )
+    p.add_argument(
+        "--observation",
+        choices=["binary", "rich"],
+        default="binary",
+        help="env.observation of every loop timed (the paper's flags, or flags plus physics)",
     )
     p.add_argument("--actions", type=int, default=50, help="actions per env-only timed run")
     p.add_argument("--host-steps", type=int, default=2000, help="timed host-loop env steps")

@@ -82,6 +82,7 @@ def bench_mjx(
     repeats: int,
     physics: PhysicsOptions | None = None,
     full_env: bool = True,
+    observation: str = "binary",
 ) -> dict:
     """Physics-only and full-environment control steps per second at ``n`` environments.
 
@@ -93,6 +94,7 @@ def bench_mjx(
         physics: substeps and solver iterations (:class:`PhysicsOptions`); ``None`` keeps
             the MJCF's.
         full_env: also time ``BipedEnv.step`` with the auto-reset (a second compile).
+        observation: ``EnvConfig.observation`` of the full environment, ``binary`` or ``rich``.
 
     Returns:
         A row: ``robot``, ``num_envs``, ``substeps``, ``timestep_s``, ``iterations``,
@@ -100,7 +102,7 @@ def bench_mjx(
         ``physics_steps_per_s`` and, with ``full_env``, ``env_compile_s`` and
         ``env_control_steps_per_s``.
     """
-    env = make_env(robot, "front", physics=physics or PhysicsOptions())
+    env = make_env(robot, "front", physics=physics or PhysicsOptions(), observation=observation)
     spec = env.spec
     mx = mjx.put_model(spec.model)
     keys = jax.random.split(jax.random.PRNGKey(0), n)
