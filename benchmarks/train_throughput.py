@@ -44,11 +44,13 @@ def train_config(
     quick: bool,
     chunk_steps: int | None = None,
     observation: str = "binary",
+    compact_obs: bool = False,
 ) -> config.TrainConfig:
     """The ``gpu`` preset reduced to ``front`` at ``num_envs`` (tiny with ``quick``).
 
     ``chunk_steps`` (default: the preset's) sets the control steps per jitted chunk and
-    ``observation`` the ``env.observation`` (``binary`` or ``rich``). The
+    ``observation`` the ``env.observation`` (``binary`` or ``rich``), ``compact_obs`` the
+    ``replay.compact_obs``. The
     evaluation interval grows to one chunk where the preset's is shorter, since evaluations
     happen between chunks (the benchmark times chunks only).
     """
@@ -58,6 +60,7 @@ def train_config(
     sets = [
         f"env.robot={robot}",
         f"env.observation={observation}",
+        f"replay.compact_obs={str(compact_obs).lower()}",
         f"loop.num_envs={num_envs}",
         f"loop.chunk_steps={steps}",
         f"loop.eval_every={every}",
@@ -80,9 +83,10 @@ def bench_train(
     quick: bool,
     chunk_steps: int | None = None,
     observation: str = "binary",
+    compact_obs: bool = False,
 ) -> dict:
     """Compile and time the training chunk at ``num_envs`` environments."""
-    cfg = train_config(robot, num_envs, quick, chunk_steps, observation)
+    cfg = train_config(robot, num_envs, quick, chunk_steps, observation, compact_obs)
     stage = cfg.stage_plan()[0]
     env = training.stage_env(cfg, stage)
     mesh = distributed.make_mesh()
@@ -110,6 +114,7 @@ def bench_train(
     return {
         "robot": robot,
         "observation": observation,
+        "compact_obs": compact_obs,
         "num_envs": num_envs,
         "devices": mesh.size,
         "batch_size": cfg.dqn.batch_size,
@@ -210,7 +215,13 @@ def run(args: argparse.Namespace) -> dict:
             try:
                 rows.append(
                     bench_train(
-                        robot, n, args.chunks, args.quick, args.chunk_steps, args.observation
+                        robot,
+                        n,
+                        args.chunks,
+                        args.quick,
+                        args.chunk_steps,
+                        args.observation,
+                        args.compact_obs,
                     )
                 )
                 env_only.append(
@@ -264,6 +275,11 @@ def main(argv: Sequence[str] | None = None) -> None:
         choices=["binary", "rich"],
         default="binary",
         help="env.observation of every loop timed (the paper's flags, or flags plus physics)",
+    )
+    p.add_argument(
+        "--compact-obs",
+        action="store_true",
+        help="replay.compact_obs=true: int8 flags and bfloat16 physics quantities in the buffer",
     )
     p.add_argument("--actions", type=int, default=50, help="actions per env-only timed run")
     p.add_argument("--host-steps", type=int, default=2000, help="timed host-loop env steps")

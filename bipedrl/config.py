@@ -121,12 +121,19 @@ class ReplayConfig:
     Attributes:
         capacity: transitions held (paper: 1,000,000); the buffer keeps
             ``capacity // num_envs`` vector steps of every environment.
+        compact_obs: store ``env.observation=rich`` observations as int8 flags plus bfloat16
+            physics quantities (:func:`bipedrl.replay.pack_obs`) instead of float32: 290
+            instead of 954 bytes per biped4 transition, 354 instead of 1,162 for biped6.
+            The learner sees the rounded values (relative error at most 2**-9); acting and
+            evaluation see the exact ones. No effect on the binary state, already int8.
     """
 
     capacity: int = 1_000_000
+    compact_obs: bool = False
 
     def __post_init__(self) -> None:
         _validate.number("replay.capacity", self.capacity, low=1, integer=True)
+        _validate.boolean("replay.compact_obs", self.compact_obs)
 
     def rows(self, num_envs: int) -> int:
         """Vector steps held per environment: ``capacity // num_envs``."""

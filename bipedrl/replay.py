@@ -28,11 +28,12 @@ class Transition(NamedTuple):
     axis.
 
     Attributes:
-        obs: observation the action was chosen from, shape ``(D,)`` (any dtype; the biped stores
-            its -1/0/1 flags as int8).
+        obs: observation the action was chosen from, shape ``(D,)``, or any pytree of arrays
+            (the biped's binary flags are int8; a rich observation may be a
+            :class:`CompactObs`).
         action: joint-action index, int32, shape ``()``.
         reward: reward of the step, float32, shape ``()``.
-        next_obs: observation the step led to, from before any auto-reset, shape ``(D,)``.
+        next_obs: observation the step led to, from before any auto-reset, stored as ``obs``.
         terminal: bool, the episode ended in a true terminal state: do not bootstrap from
             ``next_obs``.
         done: bool, the episode ended here for any reason (terminal or timeout); n-step
@@ -47,16 +48,47 @@ class Transition(NamedTuple):
     done: jax.Array
 
 
+class CompactObs(NamedTuple):
+    """A float observation stored in 2 or 1 bytes a value instead of 4 (:func:`pack_obs`).
+
+    Attributes:
+        flags: the leading ``-1/0/1`` flags, int8, shape ``(F,)`` (exact).
+        rest: the remaining values, bfloat16, shape ``(D - F,)`` (8 significant bits).
+    """
+
+    flags: jax.Array
+    rest: jax.Array
+
+
+def pack_obs(obs: jax.Array, flags: int) -> CompactObs:
+    """Split a float observation ``(..., D)`` whose first ``flags`` values are ``-1/0/1``.
+
+    The flags are kept exactly as int8; the other values are rounded to bfloat16, which keeps
+    float32's range (no overflow) at a relative error of at most 2**-9.
+    """
+    return CompactObs(
+        flags=obs[..., :flags].astype(jnp.int8), rest=obs[..., flags:].astype(jnp.bfloat16)
+    )
+
+
+def unpack_obs(packed: CompactObs) -> jax.Array:
+    """The float32 observation ``(..., D)`` of :func:`pack_obs`."""
+    return jnp.concatenate(
+        [packed.flags.astype(jnp.float32), packed.rest.astype(jnp.float32)], axis=-1
+    )
+
+
 class Batch(NamedTuple):
     """A sampled minibatch of n-step transitions.
 
     Attributes:
-        obs: observations at the start of each window, shape ``(B, D)``, stored dtype.
+        obs: observations at the start of each window, shape ``(B, D)``, as stored (each leaf
+            of a stored pytree with a leading ``B``).
         action: actions taken from ``obs``, int32, shape ``(B,)``.
         reward: discounted sum of the rewards of the included steps, float32, shape ``(B,)``.
         discount: ``gamma**k * (1 - terminal)`` of the last included step, ``k`` the number of
             included steps, float32, shape ``(B,)``; multiply the bootstrap value by it.
-        next_obs: ``next_obs`` of the last included step, shape ``(B, D)``, stored dtype.
+        next_obs: ``next_obs`` of the last included step, shaped and stored as ``obs``.
     """
 
     obs: jax.Array
@@ -187,9 +219,9 @@ def sample(
         last_reward = jnp.take_along_axis(reward, last[:, None], axis=1)[:, 0]
         ret = ret + last_terminal * after * last_reward / (1.0 - g)
     return Batch(
-        obs=state.data.obs[first, env],
+        obs=jax.tree.map(lambda x: x[first, env], state.data.obs),
         action=state.data.action[first, env],
         reward=ret,
         discount=discount.astype(jnp.float32),
-        next_obs=state.data.next_obs[last_row, env],
+        next_obs=jax.tree.map(lambda x: x[last_row, env], state.data.next_obs),
     )

@@ -29,7 +29,7 @@ from brax.envs.base import Env, State
 from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from bipedrl import checkpoint, distributed, dqn, evaluate, replay, symmetry
+from bipedrl import checkpoint, distributed, dqn, encoding, evaluate, replay, symmetry
 from bipedrl import config as config_lib
 from bipedrl.config import StageConfig, TrainConfig
 from bipedrl.env import make_env
@@ -123,6 +123,29 @@ def state_shardings(mesh: Mesh) -> TrainState:
     )
 
 
+def obs_storage(env: Env, compact: bool) -> tuple[Callable[[Any], Any], Callable[[Any], Any]]:
+    """How observations enter the replay buffer and leave it: ``(pack, unpack)``.
+
+    Identity functions, unless ``compact`` (``replay.compact_obs``) and ``env`` is a biped
+    with the rich observation: then :func:`replay.pack_obs` over its flags and
+    :func:`replay.unpack_obs`. The binary state is int8 already and stays as it is.
+
+    Raises:
+        ValueError: ``compact`` with an environment that is not a biped (no flag layout).
+    """
+    identity = lambda x: x  # noqa: E731
+    env_cfg = getattr(env, "cfg", None)
+    if not compact or getattr(env_cfg, "observation", None) == "binary":
+        return identity, identity
+    if env_cfg is None or not hasattr(env, "motors"):
+        raise ValueError(
+            f"replay.compact_obs=true needs a biped environment (bipedrl.make_env); "
+            f"{type(env).__name__} has no flag layout to keep exact"
+        )
+    flags = encoding.size(env.motors)
+    return (lambda obs: replay.pack_obs(obs, flags)), replay.unpack_obs
+
+
 def _mirror_of(env: Env) -> symmetry.Mirror:
     spec = getattr(env, "spec", None)
     if spec is None:
@@ -177,12 +200,14 @@ def make_chunk(
     traces = [0]
 
     mirror = _mirror_of(env) if d.mirror else None
+    pack, unpack = obs_storage(env, cfg.replay.compact_obs)
 
     def updates(learner_state: dqn.DQNState, buffer: replay.ReplayState, key: jax.Array):
         def one(ls: dqn.DQNState, k: jax.Array):
             if mirror is not None:
                 k, k_flip = jax.random.split(k)
             batch = replay.sample(buffer, k, local_batch, d.n_step, d.gamma, d.absorbing_terminal)
+            batch = batch._replace(obs=unpack(batch.obs), next_obs=unpack(batch.next_obs))
             if mirror is not None:
                 batch = symmetry.mirror_batch(batch, k_flip, mirror)
             return learner.update(ls, batch)
@@ -214,10 +239,10 @@ def make_chunk(
         buffer = replay.add(
             s.buffer,
             replay.Transition(
-                obs=_zero_nonfinite(obs),
+                obs=pack(_zero_nonfinite(obs)),
                 action=act,
                 reward=reward,
-                next_obs=_zero_nonfinite(nxt.obs),
+                next_obs=pack(_zero_nonfinite(nxt.obs)),
                 terminal=terminal,
                 done=done,
             ),
@@ -303,11 +328,12 @@ def init_state(
     Every process of a multi-process run computes the same state from the same ``key``.
     """
     n = cfg.loop.num_envs
+    pack, _ = obs_storage(env, cfg.replay.compact_obs)
 
     def build(key: jax.Array) -> TrainState:
         k_env, k_net, k_run = jax.random.split(key, 3)
         env_state = jax.vmap(env.reset)(jax.random.split(k_env, n))
-        obs1 = jax.tree.map(lambda x: x[0], env_state.obs)
+        obs1 = pack(jax.tree.map(lambda x: x[0], env_state.obs))
         example = replay.Transition(
             obs=obs1,
             action=jnp.zeros((), jnp.int32),

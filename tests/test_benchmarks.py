@@ -41,7 +41,9 @@ def test_train_throughput_config_is_valid_past_the_presets_eval_interval():
     assert module.train_config("biped4", 65536, False, chunk_steps=64).loop.chunk_steps == 64
     assert module.train_config("biped4", 1024, False).loop.eval_every == 8_388_608
     assert module.train_config("biped4", 1024, False).env.observation == "binary"
-    assert module.train_config("biped6", 4, True, observation="rich").env.observation == "rich"
+    rich = module.train_config("biped6", 4, True, observation="rich", compact_obs=True)
+    assert rich.env.observation == "rich" and rich.replay.compact_obs
+    assert not module.train_config("biped4", 1024, False).replay.compact_obs
 
 
 def test_chunk_speed_times_the_sharded_chunk():

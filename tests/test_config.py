@@ -38,6 +38,7 @@ from bipedrl.env_config import EnvConfig
         (lambda: DQNConfig(epsilon_decay_steps=-1), "dqn.epsilon_decay_steps"),
         (lambda: DQNConfig(random_steps=-1), "dqn.random_steps"),
         (lambda: ReplayConfig(capacity=0), "replay.capacity"),
+        (lambda: ReplayConfig(compact_obs="yes"), "replay.compact_obs"),
         (lambda: LoopConfig(num_envs=0), "loop.num_envs"),
         (lambda: LoopConfig(total_steps=0), "loop.total_steps"),
         (lambda: LoopConfig(chunk_steps=0), "loop.chunk_steps"),

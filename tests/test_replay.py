@@ -215,3 +215,40 @@ def test_sampling_uses_only_the_given_columns():
 def test_init_rejects_empty():
     with pytest.raises(ValueError, match="rows"):
         replay.init(_sample_transition(), 0, 2)
+
+
+def test_pack_obs_keeps_the_flags_exact_and_rounds_the_rest_to_bfloat16():
+    rng = np.random.default_rng(0)
+    flags = rng.integers(-1, 2, (5, 96)).astype(np.float32)
+    rest = rng.normal(0.0, 30.0, (5, 22)).astype(np.float32)
+    rest[0, 0] = 3.0e38  # float32's range survives (float16 would overflow to inf)
+    packed = replay.pack_obs(jnp.asarray(np.concatenate([flags, rest], 1)), 96)
+    assert packed.flags.dtype == jnp.int8 and packed.flags.shape == (5, 96)
+    assert packed.rest.dtype == jnp.bfloat16 and packed.rest.shape == (5, 22)
+    out = np.asarray(replay.unpack_obs(packed))
+    assert out.dtype == np.float32 and out.shape == (5, 118)
+    np.testing.assert_array_equal(out[:, :96], flags)
+    np.testing.assert_allclose(out[:, 96:], rest, rtol=2.0**-8, atol=0)
+    assert np.any(out[:, 96:] != rest), "the rest is rounded, not stored exactly"
+
+
+def test_a_compact_observation_is_stored_and_sampled_as_a_pytree():
+    obs = replay.pack_obs(jnp.zeros((118,), jnp.float32), 96)
+    example = _sample_transition()._replace(obs=obs, next_obs=obs)
+    state = replay.init(example, ROWS, ENVS)
+    # 96 int8 flags + 22 bfloat16 values, twice, against 2 * 118 * 4 as float32.
+    assert replay.bytes_per_transition(state) == 2 * (96 + 2 * 22) + 10 == 290
+    for t in range(4):
+        value = jnp.full((ENVS, 118), float(t), jnp.float32)
+        step = _step(t, ENVS, np.zeros(ENVS, bool), np.zeros(ENVS, bool))
+        state = _add(
+            state,
+            step._replace(
+                obs=replay.pack_obs(value, 96), next_obs=replay.pack_obs(value + 1.0, 96)
+            ),
+        )
+    batch = _sample(state, jax.random.PRNGKey(1), 16, 2, 0.9)
+    obs, nxt = replay.unpack_obs(batch.obs), replay.unpack_obs(batch.next_obs)
+    assert obs.shape == nxt.shape == (16, 118)
+    # Each window of 2 steps starts at step t and bootstraps from step t+1's next_obs = t+2.
+    np.testing.assert_array_equal(np.asarray(nxt), np.asarray(obs) + 2.0)

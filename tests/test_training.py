@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 from bipedrl import checkpoint, config, distributed, dqn, evaluate, load_policy, training
+from bipedrl.env import make_env
 from bipedrl.policy import export_policy
+from bipedrl.replay import bytes_per_transition as replay_bytes
 from bipedrl.runlog import RunLogger
 
 from .toy_env import ChainEnv
@@ -308,3 +310,43 @@ def test_evaluator_counts_every_goal():
     assert float(out["episodes"]) == 3
     total = float(out["success_rate"] + out["fall_rate"] + out["timeout_rate"])
     assert total == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    ("observation", "compact", "stored"),
+    [("rich", True, 290), ("rich", False, 954), ("binary", True, 202)],
+)
+def test_compact_obs_shrinks_the_buffer_and_the_learner_still_sees_float32(
+    observation, compact, stored
+):
+    base = config.TrainConfig()
+    cfg = dataclasses.replace(
+        base,
+        dqn=dataclasses.replace(base.dqn, hidden=(16,), batch_size=8, random_steps=0, mirror=True),
+        replay=config.ReplayConfig(capacity=64, compact_obs=compact),
+        loop=dataclasses.replace(base.loop, num_envs=8, chunk_steps=2),
+    )
+    env = make_env("biped4", "front", observation=observation)
+    learner = dqn.make_learner(cfg.dqn, env.num_actions, env.motors, axis_name=distributed.AXIS)
+    seen = []
+
+    def update(state, batch):
+        seen.append((batch.obs.shape, batch.obs.dtype, batch.next_obs.shape))
+        return learner.update(state, batch)
+
+    watched = learner._replace(update=update)
+    chunk = training.make_chunk(env, watched, cfg, cfg.stage_plan()[0], teacher=False)
+    key = jax.random.PRNGKey(0)
+    state = jax.eval_shape(lambda: training.init_state(env, watched, cfg, key))
+    assert replay_bytes(state.buffer) == stored
+    jax.eval_shape(chunk.run, state, jnp.zeros(()))
+    size = env.observation_size
+    obs_dtype = jnp.int8 if observation == "binary" else jnp.float32
+    assert seen and all(s == ((8, size), obs_dtype, (8, size)) for s in seen)
+
+
+def test_compact_obs_needs_a_biped():
+    with pytest.raises(ValueError, match="replay.compact_obs=true needs a biped environment"):
+        training.obs_storage(ChainEnv(4), compact=True)
+    pack, unpack = training.obs_storage(ChainEnv(4), compact=False)
+    assert pack(3) == unpack(3) == 3
