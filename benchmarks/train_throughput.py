@@ -279,7 +279,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument(
         "--compact-obs",
         action="store_true",
-        help="replay.compact_obs=true: int8 flags and bfloat16 physics quantities in the buffer",
+        help="replay.compact_obs=true: int8 flags and float16 physics quantities in the buffer",
     )
     p.add_argument("--actions", type=int, default=50, help="actions per env-only timed run")
     p.add_argument("--host-steps", type=int, default=2000, help="timed host-loop env steps")

@@ -49,26 +49,33 @@ class Transition(NamedTuple):
 
 
 class CompactObs(NamedTuple):
-    """A float observation stored in 2 or 1 bytes a value instead of 4 (:func:`pack_obs`).
+    """A float observation stored in 1 or 2 bytes a value instead of 4 (:func:`pack_obs`).
 
     Attributes:
         flags: the leading ``-1/0/1`` flags, int8, shape ``(F,)`` (exact).
-        rest: the remaining values, bfloat16, shape ``(D - F,)`` (8 significant bits).
+        rest: the remaining values, float16, shape ``(D - F,)`` (11 significant bits).
     """
 
     flags: jax.Array
     rest: jax.Array
 
 
+#: Largest finite float16; :func:`pack_obs` clips to it so that nothing is stored as inf.
+FLOAT16_MAX = 65504.0
+
+
 def pack_obs(obs: jax.Array, flags: int) -> CompactObs:
     """Split a float observation ``(..., D)`` whose first ``flags`` values are ``-1/0/1``.
 
-    The flags are kept exactly as int8; the other values are rounded to bfloat16, which keeps
-    float32's range (no overflow) at a relative error of at most 2**-9.
+    The flags are kept exactly as int8; the other values are clipped to
+    ``±``:data:`FLOAT16_MAX` and rounded to float16 (relative error at most 2**-11). The
+    biped's physics quantities stay far inside that range: a joint speed above
+    ``env.MAX_QVEL`` (1,000) ends the episode as a physics fault. float16 rather than
+    bfloat16: XLA's CPU backend writes a bfloat16 row into the buffer by converting the
+    whole buffer (thousands of times slower than float16, measured in session 15).
     """
-    return CompactObs(
-        flags=obs[..., :flags].astype(jnp.int8), rest=obs[..., flags:].astype(jnp.bfloat16)
-    )
+    rest = jnp.clip(obs[..., flags:], -FLOAT16_MAX, FLOAT16_MAX).astype(jnp.float16)
+    return CompactObs(flags=obs[..., :flags].astype(jnp.int8), rest=rest)
 
 
 def unpack_obs(packed: CompactObs) -> jax.Array:

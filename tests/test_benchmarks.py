@@ -167,3 +167,11 @@ def test_benchmark_scripts_refuse_bad_physics_before_running(capsys):
         bench.main(["--physics", "torso_contacts=maybe"])
     assert exit_info.value.code == 2
     assert "--physics: physics 'torso_contacts=maybe'" in capsys.readouterr().err
+
+
+def test_replay_write_quick_times_every_stored_dtype(tmp_path):
+    out = tmp_path / "replay.json"
+    _script("replay_write").main(["--quick", "--out", str(out)])
+    rows = json.loads(out.read_text())["dtypes"]
+    assert [r["dtype"] for r in rows] == ["float32", "float16", "bfloat16"]
+    assert all(r["write_s"] > 0 and r["read_s"] > 0 for r in rows)

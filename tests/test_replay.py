@@ -217,19 +217,33 @@ def test_init_rejects_empty():
         replay.init(_sample_transition(), 0, 2)
 
 
-def test_pack_obs_keeps_the_flags_exact_and_rounds_the_rest_to_bfloat16():
+def test_pack_obs_keeps_the_flags_exact_and_rounds_the_rest_to_float16():
     rng = np.random.default_rng(0)
     flags = rng.integers(-1, 2, (5, 96)).astype(np.float32)
     rest = rng.normal(0.0, 30.0, (5, 22)).astype(np.float32)
-    rest[0, 0] = 3.0e38  # float32's range survives (float16 would overflow to inf)
+    rest[0, :2] = 3.0e38, -1.0e6  # beyond float16: clipped, never stored as inf
     packed = replay.pack_obs(jnp.asarray(np.concatenate([flags, rest], 1)), 96)
     assert packed.flags.dtype == jnp.int8 and packed.flags.shape == (5, 96)
-    assert packed.rest.dtype == jnp.bfloat16 and packed.rest.shape == (5, 22)
+    assert packed.rest.dtype == jnp.float16 and packed.rest.shape == (5, 22)
     out = np.asarray(replay.unpack_obs(packed))
     assert out.dtype == np.float32 and out.shape == (5, 118)
     np.testing.assert_array_equal(out[:, :96], flags)
-    np.testing.assert_allclose(out[:, 96:], rest, rtol=2.0**-8, atol=0)
-    assert np.any(out[:, 96:] != rest), "the rest is rounded, not stored exactly"
+    assert out[0, 96] == replay.FLOAT16_MAX and out[0, 97] == -replay.FLOAT16_MAX
+    np.testing.assert_allclose(out[1:, 96:], rest[1:], rtol=2.0**-11, atol=0)
+    assert np.any(out[1:, 96:] != rest[1:]), "the rest is rounded, not stored exactly"
+
+
+def test_writing_a_compact_row_converts_no_whole_buffer():
+    """XLA:CPU writes a bfloat16 row by converting the whole buffer to float32 and back
+    (thousands of times slower, session 15); the compact buffer's compiled ``add`` must
+    update its leaves in their own dtypes."""
+    obs = replay.pack_obs(jnp.zeros((8, 118), jnp.float32), 96)
+    one = jax.tree.map(lambda x: x[0], obs)
+    state = replay.init(_sample_transition()._replace(obs=one, next_obs=one), 4096, 8)
+    row = _step(0, 8, np.zeros(8, bool), np.zeros(8, bool))._replace(obs=obs, next_obs=obs)
+    hlo = jax.jit(replay.add, donate_argnums=0).lower(state, row).compile().as_text()
+    converts = [line for line in hlo.splitlines() if "convert(" in line]
+    assert not [c for c in converts if "[4096,8," in c], converts
 
 
 def test_a_compact_observation_is_stored_and_sampled_as_a_pytree():
