@@ -72,7 +72,7 @@ def pack_obs(obs: jax.Array, flags: int) -> CompactObs:
     biped's physics quantities stay far inside that range: a joint speed above
     ``env.MAX_QVEL`` (1,000) ends the episode as a physics fault. float16 rather than
     bfloat16: XLA's CPU backend writes a bfloat16 row into the buffer by converting the
-    whole buffer (thousands of times slower than float16, measured in session 15).
+    whole buffer, thousands of times slower than float16 (``benchmarks/replay_write.py``).
     """
     rest = jnp.clip(obs[..., flags:], -FLOAT16_MAX, FLOAT16_MAX).astype(jnp.float16)
     return CompactObs(flags=obs[..., :flags].astype(jnp.int8), rest=rest)
