@@ -530,7 +530,7 @@ def _train_stage(
                 target=jax.tree.map(jnp.copy, teacher_params),
             )
             state = state.replace(learner=state.learner.replace(params=start))
-        state, evals, best_score = _resume(ckpt, state)
+        state, evals, best_score, wall_before = _resume(ckpt, state)
         chunk = make_chunk(env, learner, cfg, stage, teacher_params is not None, mesh)
         evaluator = jax.jit(
             evaluate.make_evaluator(env, learner.q_values, cfg.loop.eval_episodes, mesh=mesh)
@@ -538,7 +538,8 @@ def _train_stage(
         teacher_arg = teacher_params if teacher_params is not None else np.zeros((), np.float32)
         transitions = int(distributed.to_host(state.transitions))
         log.start_stage(index, stage.task, stage.total_steps, transitions)
-        t0 = time.perf_counter()
+        # wall_s counts the stage's training seconds over all its processes (resumes).
+        t0 = time.perf_counter() - wall_before
         next_eval = (transitions // cfg.loop.eval_every + 1) * cfg.loop.eval_every
         saved = transitions
         try:
@@ -555,7 +556,7 @@ def _train_stage(
                 # The first chunk of a process includes compilation.
                 row["train/chunk_s"] = now - t_chunk
                 row["train/steps_per_s"] = cfg.loop.chunk_transitions() / (now - t_chunk)
-                meta = {"transitions": transitions, "episodes": episodes}
+                meta = {"transitions": transitions, "episodes": episodes, "wall_s": now - t0}
                 final = transitions >= stage.total_steps
                 if transitions >= next_eval or final:
                     next_eval = (transitions // cfg.loop.eval_every + 1) * cfg.loop.eval_every
@@ -594,7 +595,7 @@ def _train_stage(
                     )
         except KeyboardInterrupt:
             with interrupts.deferred():
-                _save_interrupted(ckpt, state, saved, evals, best_score)
+                _save_interrupted(ckpt, state, saved, evals, best_score, time.perf_counter() - t0)
             raise
         if primary:
             done_marker.write_text(json.dumps({"best_score": best_score}))
@@ -665,6 +666,7 @@ def _save_interrupted(
     saved: int,
     evals: int,
     best_score: float | None,
+    wall_s: float,
 ) -> None:
     """Save ``latest`` from the last completed chunk if it is newer than the one on disk.
 
@@ -676,7 +678,8 @@ def _save_interrupted(
         return
     transitions = int(distributed.to_host(state.transitions))
     if transitions > saved and _all_finite(state.learner.params):
-        meta = {"transitions": transitions, "episodes": int(distributed.to_host(state.episodes))}
+        episodes = int(distributed.to_host(state.episodes))
+        meta = {"transitions": transitions, "episodes": episodes, "wall_s": wall_s}
         ckpt.save_latest(
             transitions, _resumable(state), {"evals": evals, "best_score": best_score, **meta}
         )
@@ -726,10 +729,16 @@ class Interrupts:
 
 def _resume(
     ckpt: checkpoint.StageCheckpoints, state: TrainState
-) -> tuple[TrainState, int, float | None]:
+) -> tuple[TrainState, int, float | None, float]:
+    """``state`` continued from the stage's ``latest`` checkpoint, if it has one.
+
+    Returns:
+        The state, the evaluations done, the best score so far (``None``: none yet) and the
+        stage's training seconds before this process (0 for checkpoints that predate it).
+    """
     restored = ckpt.restore_latest(_resumable(state))
     if restored is None:
-        return state, 0, None
+        return state, 0, None, 0.0
     saved, meta = restored
     state = state.replace(
         learner=saved["learner"],
@@ -737,7 +746,7 @@ def _resume(
         transitions=saved["transitions"],
         episodes=saved["episodes"],
     )
-    return state, int(meta["evals"]), meta["best_score"]
+    return state, int(meta["evals"]), meta["best_score"], float(meta.get("wall_s", 0.0))
 
 
 @jax.jit

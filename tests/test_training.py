@@ -268,6 +268,8 @@ def test_resume_continues_after_an_interruption(tmp_path, monkeypatch):
     assert steps[-1] == 6000
     resumed_from = steps.index(4000) + 1
     assert steps[resumed_from] == 4400, "resumes from the checkpoint at 4000, not from 0"
+    walls = [r["wall_s"] for r in rows]
+    assert walls[resumed_from] > walls[resumed_from - 1], "wall_s goes on from the checkpoint's"
     assert results[0].best is not None
 
 
