@@ -10,6 +10,7 @@ import argparse
 import dataclasses
 import json
 import pathlib
+import re
 import sys
 import time
 from collections.abc import Sequence
@@ -361,9 +362,23 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
+    """Parse ``argv`` (default: ``sys.argv[1:]``), taking ``--goals -0.5,0,0`` as a value.
+
+    argparse reads a word that starts with ``-`` and is not a plain number as an option, so
+    a goal list that begins behind the robot would be refused; it is joined to its option
+    (``--goals=-0.5,0,0``) first.
+    """
+    words = list(sys.argv[1:] if argv is None else argv)
+    for i in range(len(words) - 1, 0, -1):
+        if words[i - 1] == "--goals" and re.match(r"-[\d.]", words[i]):
+            words[i - 1 : i + 1] = [f"--goals={words[i]}"]
+    return _parser().parse_args(words)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``bipedrl`` command."""
-    args = _parser().parse_args(argv)
+    args = _parse(argv)
     from bipedrl.training import NonFiniteError
 
     handlers = {"train": _train, "eval": _eval, "render": _render, "plot": _plot, "bench": _bench}

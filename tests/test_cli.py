@@ -113,12 +113,14 @@ def test_malformed_goals(tiny_run, capsys):
         (["--goals", "0.3,0.1,0; 0.2,0,0"], [[0.3, 0.1, 0.0], [0.2, 0.0, 0.0]], False),
         (["--task", "custom", "--goals", "0.3,0.1,0"], [[0.3, 0.1, 0.0]], True),
         (["--task", "turn", "--goals", "0,0,45"], [[0.0, 0.0, 45.0]], True),
+        (["--goals", "-0.5,0,0;0.5,0,0"], [[-0.5, 0.0, 0.0], [0.5, 0.0, 0.0]], False),
+        (["--goals", "-.5,0,0"], [[-0.5, 0.0, 0.0]], False),
     ],
 )
 def test_goals_replace_the_tasks_goals_and_keep_its_success_rule(
     tiny_run, extra, goals, heading_checked
 ):
-    args = cli._parser().parse_args(["eval", str(tiny_run), *extra])
+    args = cli._parse(["eval", str(tiny_run), *extra])
     _, env = cli._policy_and_env(args)
     np.testing.assert_allclose(env.task.goals, goals, atol=1e-6)
     assert env.task.check_heading is heading_checked
