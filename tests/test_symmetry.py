@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import pathlib
 
 import jax
 import jax.numpy as jnp
@@ -18,6 +19,11 @@ from .toy_env import ChainEnv
 
 #: A goal ahead and to the left, facing left, and its mirror image.
 GOALS = ((0.2, 0.1, 30.0), (0.2, -0.1, -30.0))
+#: The binary-state ``turn`` policy shipped until session 16, which learned right turns only
+#: (docs/results.md); kept with its data as a policy folder.
+RIGHT_TURNER = (
+    pathlib.Path(__file__).parents[1] / "docs/data/2026-12-15-h100/biped4-turn-absorbing-policy"
+)
 
 
 def _mirror(robot: str) -> symmetry.Mirror:
@@ -252,9 +258,9 @@ def turn_states(compiled4):
 def test_a_mirrored_policy_acts_as_its_own_mirror_image(turn_states, rule):
     """With ``mean``, ``max`` or ``right`` the policy is equivariant: mirror the state, and it
     plays the mirrored action (jitted, as ``bipedrl render`` runs it); ``right`` wherever the
-    goal is off the robot's axis. The shipped turn policy alone is not (it turns right only)."""
+    goal is off the robot's axis. The policy alone is not (it turns right only)."""
     m = _mirror("biped4")
-    plain = bipedrl.load_policy("biped4/turn")
+    plain = bipedrl.load_policy(RIGHT_TURNER)
     sym = jax.jit(dataclasses.replace(plain, mirror=rule))  # builds its mirror while tracing
     flipped = symmetry.mirror_obs(turn_states, m)
     # A state that is its own mirror image ties an action with its mirror (lower index wins).
