@@ -556,7 +556,7 @@ def _train_stage(
                 # The first chunk of a process includes compilation.
                 row["train/chunk_s"] = now - t_chunk
                 row["train/steps_per_s"] = cfg.loop.chunk_transitions() / (now - t_chunk)
-                meta = {"transitions": transitions, "episodes": episodes, "wall_s": now - t0}
+                meta = {"transitions": transitions, "episodes": episodes}
                 final = transitions >= stage.total_steps
                 if transitions >= next_eval or final:
                     next_eval = (transitions // cfg.loop.eval_every + 1) * cfg.loop.eval_every
@@ -582,7 +582,7 @@ def _train_stage(
                     ckpt.save_latest(
                         transitions,
                         _resumable(state),
-                        {"evals": evals, "best_score": best_score, **meta},
+                        {"evals": evals, "best_score": best_score, "wall_s": now - t0, **meta},
                     )
                     saved = transitions
                     log.record(
