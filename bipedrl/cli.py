@@ -369,10 +369,12 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     a goal list that begins behind the robot would be refused; it is joined to its option
     (``--goals=-0.5,0,0``) first.
     """
-    words = list(sys.argv[1:] if argv is None else argv)
-    for i in range(len(words) - 1, 0, -1):
-        if words[i - 1] == "--goals" and re.match(r"-[\d.]", words[i]):
-            words[i - 1 : i + 1] = [f"--goals={words[i]}"]
+    words: list[str] = []
+    for word in sys.argv[1:] if argv is None else argv:
+        if words and words[-1] == "--goals" and re.match(r"-[\d.]", word):
+            words[-1] = f"--goals={word}"
+        else:
+            words.append(word)
     return _parser().parse_args(words)
 
 

@@ -551,6 +551,7 @@ def _train_stage(
                 )
                 transitions, episodes = int(transitions), int(episodes)
                 now = time.perf_counter()
+                wall_s = now - t0
                 _check_finite(m, state, ckpt)
                 row = {"train/" + k: float(v) for k, v in m.items()}
                 # The first chunk of a process includes compilation.
@@ -582,7 +583,7 @@ def _train_stage(
                     ckpt.save_latest(
                         transitions,
                         _resumable(state),
-                        {"evals": evals, "best_score": best_score, "wall_s": now - t0, **meta},
+                        {"evals": evals, "best_score": best_score, "wall_s": wall_s, **meta},
                     )
                     saved = transitions
                     log.record(
@@ -590,7 +591,7 @@ def _train_stage(
                         task=stage.task,
                         transitions=transitions,
                         episodes=episodes,
-                        wall_s=now - t0,
+                        wall_s=wall_s,
                         values=row,
                     )
         except KeyboardInterrupt:
