@@ -7,7 +7,7 @@
 # "`far` through a generation"), at the `gpu` preset's robots and batch.
 #
 #   bash benchmarks/gpu_generations.sh OUT SECONDS TEACHER TASK [TASK ...]
-#   e.g. bash benchmarks/gpu_generations.sh /tmp/r/gen 420 biped4/far three far
+#   e.g. bash benchmarks/gpu_generations.sh /tmp/r/gen 420 biped4/three front_back sideways
 set -u
 out=$1 seconds=$2 teacher=$3
 shift 3
