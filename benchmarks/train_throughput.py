@@ -111,6 +111,12 @@ def bench_train(
     assert float(m["updated"]) == cfg.loop.chunk_steps, "timed chunks must all be learning"
     steps = chunks * cfg.loop.chunk_transitions()
     updates = chunks * cfg.loop.chunk_steps * cfg.dqn.updates_per_step
+    # The same buffer at the paper's 1M transitions, from its shapes alone (nothing allocated).
+    million = config.with_overrides(cfg, ["replay.capacity=1000000"])
+    one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[2:], x.dtype), state.buffer.data)
+    sample = replay.Transition(one.obs, one.action, one.reward, one.obs, one.terminal, one.done)
+    rows, gap = million.replay.rows(num_envs), training.truncation_gap(env, million)
+    shapes = jax.eval_shape(lambda: replay.init(sample, rows, num_envs, gap))
     return {
         "robot": robot,
         "observation": observation,
@@ -128,6 +134,7 @@ def bench_train(
         "peak_device_bytes": _peak_bytes(),
         "replay_bytes_per_transition": replay.bytes_per_transition(state.buffer),
         "replay_capacity": cfg.replay.capacity,
+        "replay_bytes_1m": replay.nbytes(shapes),
     }
 
 
@@ -239,7 +246,8 @@ def run(args: argparse.Namespace) -> dict:
     result = {**machine(), "train": rows, "host_dqn": host}
     print(
         f"\n{'robot':8} {'envs':>7} {'train st/s':>12} {'upd/s':>9} {'env-only st/s':>14} "
-        f"{'overhead':>9} {'x host':>9} {'jit s':>6} {'peak MB':>8} {'B/trans':>7}"
+        f"{'overhead':>9} {'x host':>9} {'jit s':>6} {'peak MB':>8} {'B/trans':>7} "
+        f"{'1M MB':>6}"
     )
     for r in rows:
         h = next(x for x in host if x["robot"] == r["robot"])
@@ -250,7 +258,7 @@ def run(args: argparse.Namespace) -> dict:
             f"{r['learner_overhead']:>9.1%} "
             f"{r['train_env_steps_per_s'] / h['host_env_steps_per_s']:>9,.0f} "
             f"{r['chunk_compile_s']:>6.1f} {(peak or 0) / 2**20:>8,.0f} "
-            f"{r['replay_bytes_per_transition']:>7}"
+            f"{r['replay_bytes_per_transition']:>7.1f} {r['replay_bytes_1m'] / 1e6:>6.1f}"
         )
     for h in host:
         print(

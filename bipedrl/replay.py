@@ -9,12 +9,20 @@ columns from the arrays it is given, so each device samples its own columns.
 Row ``state.row`` is the write head: the next row to write and, once the buffer has wrapped,
 the oldest one. A sampled n-step window never crosses it, so every window is ``n`` consecutive
 steps of one environment.
+
+Each observation is stored once. A step's successor is the next row's observation in the same
+column (for the newest row, ``ReplayState.pending``), except after a step that ended its
+episode: a terminal step needs none (its value is not bootstrapped), and a truncated one
+(done, not terminal) keeps its true successor, from before the auto-reset, in a small ring
+per column (``ReplayState.final``). An environment
+truncates at most once per episode, so ``rows`` consecutive rows of a column hold at most
+``(rows - 1) // truncation_gap + 1`` truncated steps: the ring has that many entries
+(:func:`init`) and never overwrites one that a stored row still points to.
 """
 
 from __future__ import annotations
 
-import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -46,6 +54,27 @@ class Transition(NamedTuple):
     next_obs: jax.Array
     terminal: jax.Array
     done: jax.Array
+
+
+class Stored(NamedTuple):
+    """What one row of the buffer keeps of a :class:`Transition`: all but ``next_obs``.
+
+    Attributes:
+        obs: as in :class:`Transition`.
+        action: as in :class:`Transition`.
+        reward: as in :class:`Transition`.
+        terminal: as in :class:`Transition`.
+        done: as in :class:`Transition`.
+        slot: int32, the column's entry of ``ReplayState.final`` that holds this step's
+            successor when it was truncated (``done`` and not ``terminal``); unused otherwise.
+    """
+
+    obs: jax.Array
+    action: jax.Array
+    reward: jax.Array
+    terminal: jax.Array
+    done: jax.Array
+    slot: jax.Array
 
 
 class CompactObs(NamedTuple):
@@ -107,20 +136,28 @@ class Batch(NamedTuple):
 
 @struct.dataclass
 class ReplayState:
-    """The buffer's contents and write position.
+    """The buffer's contents and write positions.
 
     Attributes:
-        data: stored transitions, every leaf shaped ``(rows, num_envs, ...)``.
+        data: stored steps, every leaf shaped ``(rows, num_envs, ...)``.
+        final: successors of truncated steps, shaped ``(final_rows, num_envs, ...)`` as
+            ``data.obs``; a ring per column.
+        pending: ``next_obs`` of the newest row, shaped ``(num_envs, ...)``: the successor
+            that no row holds yet.
+        head: int32 ``(num_envs,)``, each column's next entry of ``final`` to write.
         row: int32, the next row to write (the oldest row once the buffer is full).
         filled: int32, rows written so far, saturating at ``rows``.
     """
 
-    data: Transition
+    data: Stored
+    final: Any
+    pending: Any
+    head: jax.Array
     row: jax.Array
     filled: jax.Array
 
 
-def init(sample: Transition, rows: int, num_envs: int) -> ReplayState:
+def init(sample: Transition, rows: int, num_envs: int, truncation_gap: int = 1) -> ReplayState:
     """An empty buffer of ``rows * num_envs`` transitions.
 
     Args:
@@ -128,14 +165,37 @@ def init(sample: Transition, rows: int, num_envs: int) -> ReplayState:
             dtypes every stored leaf takes; its values are not used.
         rows: vector steps held (``capacity // num_envs``).
         num_envs: environments stepped together (columns).
+        truncation_gap: the fewest steps from one truncated step to the next in one
+            environment (an episode's length, for the biped; 1 if unknown). Sizes
+            ``final`` at ``(rows - 1) // truncation_gap + 1`` entries per column.
 
     Returns:
         A zero-filled state with ``row = filled = 0``.
     """
     if rows < 1 or num_envs < 1:
         raise ValueError(f"rows={rows} and num_envs={num_envs} must both be >= 1")
-    data = jax.tree.map(lambda x: jnp.zeros((rows, num_envs, *x.shape), x.dtype), sample)
-    return ReplayState(data=data, row=jnp.int32(0), filled=jnp.int32(0))
+    if truncation_gap < 1:
+        raise ValueError(f"truncation_gap={truncation_gap} must be >= 1")
+    stored = Stored(
+        obs=sample.obs,
+        action=sample.action,
+        reward=sample.reward,
+        terminal=sample.terminal,
+        done=sample.done,
+        slot=jax.ShapeDtypeStruct((), jnp.int32),
+    )
+
+    def zeros(length: int, tree: Any) -> Any:
+        return jax.tree.map(lambda x: jnp.zeros((length, num_envs, *x.shape), x.dtype), tree)
+
+    return ReplayState(
+        data=zeros(rows, stored),
+        final=zeros((rows - 1) // truncation_gap + 1, sample.obs),
+        pending=jax.tree.map(lambda x: jnp.zeros((num_envs, *x.shape), x.dtype), sample.obs),
+        head=jnp.zeros((num_envs,), jnp.int32),
+        row=jnp.int32(0),
+        filled=jnp.int32(0),
+    )
 
 
 def add(state: ReplayState, batch: Transition) -> ReplayState:
@@ -146,20 +206,46 @@ def add(state: ReplayState, batch: Transition) -> ReplayState:
         batch: one transition per environment, leaves shaped ``(num_envs, ...)``.
 
     Returns:
-        The buffer with the row written, ``row`` advanced and ``filled`` counted.
+        The buffer with the row written (and, for each truncated step, its ``next_obs`` in
+        its column's ring), ``row`` advanced and ``filled`` counted.
     """
     rows = state.data.action.shape[0]
-    data = jax.tree.map(lambda buf, x: buf.at[state.row].set(x), state.data, batch)
+    final_rows, num_envs = jax.tree.leaves(state.final)[0].shape[:2]
+    truncated = batch.done & ~batch.terminal
+    stored = Stored(
+        obs=batch.obs,
+        action=batch.action,
+        reward=batch.reward,
+        terminal=batch.terminal,
+        done=batch.done,
+        slot=state.head,
+    )
+    data = jax.tree.map(lambda buf, x: buf.at[state.row].set(x), state.data, stored)
+    column = jnp.arange(num_envs)
+
+    def keep(ring: jax.Array, x: jax.Array) -> jax.Array:
+        mask = truncated.reshape(truncated.shape + (1,) * (x.ndim - 1))
+        return ring.at[state.head, column].set(jnp.where(mask, x, ring[state.head, column]))
+
     return state.replace(
         data=data,
+        final=jax.tree.map(keep, state.final, batch.next_obs),
+        pending=batch.next_obs,
+        head=(state.head + truncated.astype(jnp.int32)) % final_rows,
         row=(state.row + 1) % rows,
         filled=jnp.minimum(state.filled + 1, rows),
     )
 
 
-def bytes_per_transition(state: ReplayState) -> int:
-    """Bytes the buffer spends on one stored transition (all leaves together)."""
-    return sum(math.prod(x.shape[2:]) * x.dtype.itemsize for x in jax.tree.leaves(state.data))
+def nbytes(state: ReplayState) -> int:
+    """Bytes of device memory the buffer takes, every array together."""
+    return sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(state))
+
+
+def bytes_per_transition(state: ReplayState) -> float:
+    """:func:`nbytes` over the transitions held (``rows * num_envs``)."""
+    rows, num_envs = state.data.action.shape[:2]
+    return nbytes(state) / (rows * num_envs)
 
 
 def sample(
@@ -221,6 +307,20 @@ def sample(
     after = g**steps  # discount of whatever follows the window
     discount = after * (1.0 - last_terminal)
     last_row = jnp.take_along_axis(window, last[:, None], axis=1)[:, 0]
+    last_done = jnp.take_along_axis(done, last[:, None], axis=1)[:, 0]
+    # The successor: the next row's observation (pending for the newest row), or the ring's
+    # entry after a truncation.
+    truncated = last_done & ~last_terminal
+    newest = last_row == (state.row - 1) % rows
+    slot = state.data.slot[last_row, env]
+
+    def successor(obs: jax.Array, ring: jax.Array, pending: jax.Array) -> jax.Array:
+        def expand(mask: jax.Array) -> jax.Array:
+            return mask.reshape(mask.shape + (1,) * (obs.ndim - 2))
+
+        after = jnp.where(expand(newest), pending[env], obs[(last_row + 1) % rows, env])
+        return jnp.where(expand(truncated), ring[slot, env], after)
+
     ret = (included * powers * reward).sum(axis=1)
     if absorbing:
         last_reward = jnp.take_along_axis(reward, last[:, None], axis=1)[:, 0]
@@ -230,5 +330,5 @@ def sample(
         action=state.data.action[first, env],
         reward=ret,
         discount=discount.astype(jnp.float32),
-        next_obs=jax.tree.map(lambda x: x[last_row, env], state.data.next_obs),
+        next_obs=jax.tree.map(successor, state.data.obs, state.final, state.pending),
     )

@@ -106,7 +106,14 @@ def state_specs() -> TrainState:
     one = PartitionSpec()
     return TrainState(
         env_state=PartitionSpec(distributed.AXIS),
-        buffer=replay.ReplayState(data=PartitionSpec(None, distributed.AXIS), row=one, filled=one),
+        buffer=replay.ReplayState(
+            data=PartitionSpec(None, distributed.AXIS),
+            final=PartitionSpec(None, distributed.AXIS),
+            pending=PartitionSpec(distributed.AXIS),
+            head=PartitionSpec(distributed.AXIS),
+            row=one,
+            filled=one,
+        ),
         learner=one,
         key=one,
         transitions=one,
@@ -144,6 +151,19 @@ def obs_storage(env: Env, compact: bool) -> tuple[Callable[[Any], Any], Callable
         )
     flags = encoding.size(env.motors)
     return (lambda obs: replay.pack_obs(obs, flags)), replay.unpack_obs
+
+
+def truncation_gap(env: Env, cfg: TrainConfig) -> int:
+    """The fewest steps between two truncated steps of one environment, for
+    :func:`replay.init`: the biped's episode length; 1 for an environment that does not say;
+    the buffer's rows when nothing is stored as truncated (``loop.bootstrap_on_timeout``
+    off makes every episode end a terminal step).
+    """
+    rows = cfg.replay.rows(cfg.loop.num_envs)
+    if not cfg.loop.bootstrap_on_timeout:
+        return rows
+    length = getattr(env, "episode_length", None)
+    return length if isinstance(length, int) and length >= 1 else 1
 
 
 def _mirror_of(env: Env) -> symmetry.Mirror:
@@ -344,7 +364,7 @@ def init_state(
         )
         return TrainState(
             env_state=env_state,
-            buffer=replay.init(example, cfg.replay.rows(n), n),
+            buffer=replay.init(example, cfg.replay.rows(n), n, truncation_gap(env, cfg)),
             learner=learner.init(k_net, env_state.obs[:1]),
             key=k_run,
             transitions=jnp.int32(0),

@@ -29,7 +29,10 @@ def test_train_throughput_quick_measures_the_loop_and_the_host_baseline(tmp_path
     (host,) = result["host_dqn"]
     assert row["train_env_steps_per_s"] > 0 and row["updates_per_s"] > 0
     assert row["env_only_steps_per_s"] > 0 and row["chunk_compile_s"] > 0
-    assert row["replay_bytes_per_transition"] == 202, "96 int8 flags twice, action, reward, flags"
+    # Each observation once: 96 int8 flags, action, reward, two flags and the ring slot, and
+    # the ring of truncated steps' successors (one entry a robot, under a byte a transition).
+    assert 110 < row["replay_bytes_per_transition"] < 111
+    assert 110e6 < row["replay_bytes_1m"] < 111e6
     assert host["host_env_steps_per_s"] > 0 and host["host_updates_per_s"] > 0
 
 

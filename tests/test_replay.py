@@ -27,14 +27,19 @@ def _sample_transition(obs_dtype: jnp.dtype = jnp.int8) -> replay.Transition:
 
 
 def _step(t: int, num_envs: int, done: np.ndarray, terminal: np.ndarray) -> replay.Transition:
-    """Vector step ``t``: values encode (t, env) so a sample can be traced back to its slot."""
+    """Vector step ``t``: values encode (t, env) so a sample can be traced back to its slot.
+
+    As an environment gives them: ``next_obs`` is step ``t + 1``'s ``obs`` unless the episode
+    ended, when it is the state before the reset (here a negative code of its own).
+    """
     env = np.arange(num_envs)
     ident = (t * num_envs + env).astype(np.int32)
+    nxt = np.where(done, -(ident % 100) - 1, (ident + num_envs) % 100)
     return replay.Transition(
         obs=jnp.asarray(np.repeat((ident % 100)[:, None], OBS_DIM, 1), jnp.int8),
         action=jnp.asarray(ident),
         reward=jnp.asarray(t + env / 100.0, jnp.float32),
-        next_obs=jnp.asarray(np.repeat(((ident + 1) % 100)[:, None], OBS_DIM, 1), jnp.int8),
+        next_obs=jnp.asarray(np.repeat(nxt[:, None], OBS_DIM, 1), jnp.int8),
         terminal=jnp.asarray(terminal),
         done=jnp.asarray(done),
     )
@@ -114,14 +119,20 @@ def test_sampling_only_filled_slots_and_never_across_head(steps):
 
 @pytest.mark.parametrize("n_step", [1, 3, 5])
 def test_n_step_reward_and_discount_match_reference(n_step):
-    steps, gamma = 2 * ROWS, 0.9
-    state, history = _fill(ROWS, ENVS, steps, seed=n_step)
+    rows, gamma = 12, 0.9
+    state, history = _fill(rows, ENVS, 2 * rows, seed=n_step)
     batch = _sample(state, jax.random.key(n_step), 256, n_step, gamma)
     starts = [divmod(int(ident), ENVS) for ident in np.asarray(batch.action)]
     ref = [_reference(history, t0, env, n_step, gamma) for t0, env in starts]
     np.testing.assert_allclose(batch.reward, [r for r, _, _ in ref], rtol=1e-5)
     np.testing.assert_allclose(batch.discount, [d for _, d, _ in ref], rtol=1e-5)
-    np.testing.assert_array_equal(batch.next_obs, np.stack([o for _, _, o in ref]))
+    # The successor of every window that bootstraps (a terminal one has none to give).
+    boot = np.asarray(batch.discount) > 0
+    np.testing.assert_array_equal(
+        np.asarray(batch.next_obs)[boot], np.stack([o for _, _, o in ref])[boot]
+    )
+    # Some of them are truncated steps, whose successor comes from the ring.
+    assert np.any(np.asarray(batch.next_obs)[boot] < 0)
     np.testing.assert_array_equal(batch.obs, np.stack([history[t].obs[e] for t, e in starts]))
     # The random flags end episodes inside windows: terminals (no bootstrap) ...
     if n_step > 1:
@@ -189,25 +200,59 @@ def test_init_accepts_shape_dtype_structs():
     assert state.data.obs.shape == (3, 2, OBS_DIM) and state.data.obs.dtype == jnp.float32
 
 
-def test_bytes_per_transition():
+def test_bytes_per_transition_count_every_array():
     state = replay.init(_sample_transition(), 2, 2)
-    # 2 * 3 int8 obs + int32 action + float32 reward + 2 bools.
-    assert replay.bytes_per_transition(state) == 2 * OBS_DIM + 4 + 4 + 2
-    biped = replay.Transition(
-        obs=jnp.zeros((96,), jnp.int8),
-        action=jnp.int32(0),
-        reward=jnp.float32(0),
-        next_obs=jnp.zeros((96,), jnp.int8),
-        terminal=jnp.bool_(False),
-        done=jnp.bool_(False),
+    # A row: 3 int8 obs + int32 action + float32 reward + 2 bools + int32 slot; the ring:
+    # 2 entries of 3 int8 per column (one per row at a gap of 1); the pending 3 int8 per
+    # column; 2 int32 heads; the int32 row and filled.
+    total = 2 * 2 * (OBS_DIM + 4 + 4 + 2 + 4) + 3 * 2 * OBS_DIM + 2 * 4 + 2 * 4
+    assert replay.nbytes(state) == total
+    assert replay.bytes_per_transition(state) == total / 4
+    biped = _sample_transition()._replace(
+        obs=jnp.zeros((96,), jnp.int8), next_obs=jnp.zeros((96,), jnp.int8)
     )
-    assert replay.bytes_per_transition(replay.init(biped, 1, 1)) == 2 * 96 + 10
+    # The binary state at 1M transitions on 4,096 robots: 244 rows, 500-step episodes.
+    big = jax.eval_shape(lambda: replay.init(biped, 244, 4096, truncation_gap=500))
+    assert jax.tree.leaves(big.final)[0].shape == (1, 4096, 96)
+    per = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(big)) / (244 * 4096)
+    assert 96 + 14 < per < 96 + 14 + 1, "each observation once, ring and pending under a byte"
+
+
+@pytest.mark.parametrize("fewer", [0, 1])
+def test_a_ring_entry_outlives_every_row_that_points_to_it(fewer):
+    # Truncations 4 steps apart, as close as the ring is sized for, so 11 rows hold 3 of
+    # them: every stored truncated step still finds its own successor after many wraps of
+    # buffer and ring, and a ring of one entry fewer would hand some of them another's.
+    rows, gap, steps = 11, 4, 60
+    state = replay.init(_sample_transition(), rows, 1, truncation_gap=gap)
+    assert jax.tree.leaves(state.final)[0].shape[0] == 3
+    state = state.replace(final=state.final[: 3 - fewer])
+    for t in range(steps):
+        done = np.array([t % gap == gap - 1])
+        state = _add(state, _step(t, 1, done, np.zeros(1, bool)))
+    batch = _sample(state, jax.random.key(0), 512, 1, 0.9)
+    t0 = np.asarray(batch.action)
+    truncated = t0 % gap == gap - 1
+    assert truncated.any() and (~truncated).any()
+    want = np.where(truncated, -(t0 % 100) - 1, (t0 + 1) % 100)
+    got = np.asarray(batch.next_obs)[:, 0]
+    assert np.array_equal(got, want) == (fewer == 0)
+
+
+def test_init_rejects_a_truncation_gap_below_one():
+    with pytest.raises(ValueError, match="truncation_gap"):
+        replay.init(_sample_transition(), 4, 2, truncation_gap=0)
 
 
 def test_sampling_uses_only_the_given_columns():
     # A shard holding a subset of the environments samples from exactly those columns.
     state, _ = _fill(ROWS, ENVS, steps=5)
-    shard = state.replace(data=jax.tree.map(lambda x: x[:, 1:], state.data))
+    shard = state.replace(
+        data=jax.tree.map(lambda x: x[:, 1:], state.data),
+        final=state.final[:, 1:],
+        pending=state.pending[1:],
+        head=state.head[1:],
+    )
     batch = _sample(shard, jax.random.key(3), 256, 1, 0.9)
     assert set((np.asarray(batch.action) % ENVS).tolist()) == {1, 2}
 
@@ -250,8 +295,11 @@ def test_a_compact_observation_is_stored_and_sampled_as_a_pytree():
     obs = replay.pack_obs(jnp.zeros((118,), jnp.float32), 96)
     example = _sample_transition()._replace(obs=obs, next_obs=obs)
     state = replay.init(example, ROWS, ENVS)
-    # 96 int8 flags + 22 bfloat16 values, twice, against 2 * 118 * 4 as float32.
-    assert replay.bytes_per_transition(state) == 2 * (96 + 2 * 22) + 10 == 290
+    # A row: 96 int8 flags + 22 float16 values once, against 118 * 4 as float32, and the
+    # action, reward, flags and slot; the ring and pending keep ROWS + 1 more observations a
+    # column (a gap of 1: any step may be truncated).
+    total = ROWS * ENVS * (96 + 2 * 22 + 14) + (ROWS + 1) * ENVS * 140 + ENVS * 4 + 8
+    assert replay.nbytes(state) == total
     for t in range(4):
         value = jnp.full((ENVS, 118), float(t), jnp.float32)
         step = _step(t, ENVS, np.zeros(ENVS, bool), np.zeros(ENVS, bool))

@@ -11,10 +11,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from bipedrl import checkpoint, config, distributed, dqn, evaluate, load_policy, training
+from bipedrl import checkpoint, config, distributed, dqn, evaluate, load_policy, replay, training
 from bipedrl.env import make_env
 from bipedrl.policy import export_policy
-from bipedrl.replay import bytes_per_transition as replay_bytes
 from bipedrl.runlog import RunLogger
 
 from .toy_env import ChainEnv
@@ -316,7 +315,7 @@ def test_evaluator_counts_every_goal():
 
 @pytest.mark.parametrize(
     ("observation", "compact", "stored"),
-    [("rich", True, 290), ("rich", False, 954), ("binary", True, 202)],
+    [("rich", True, 154), ("rich", False, 486), ("binary", True, 110)],
 )
 def test_compact_obs_shrinks_the_buffer_and_the_learner_still_sees_float32(
     observation, compact, stored
@@ -340,7 +339,8 @@ def test_compact_obs_shrinks_the_buffer_and_the_learner_still_sees_float32(
     chunk = training.make_chunk(env, watched, cfg, cfg.stage_plan()[0], teacher=False)
     key = jax.random.PRNGKey(0)
     state = jax.eval_shape(lambda: training.init_state(env, watched, cfg, key))
-    assert replay_bytes(state.buffer) == stored
+    # Each row: the observation once, int32 action and slot, float32 reward, two bools.
+    assert replay.nbytes(state.buffer.data) == stored * 64
     jax.eval_shape(chunk.run, state, jnp.zeros(()))
     size = env.observation_size
     obs_dtype = jnp.int8 if observation == "binary" else jnp.float32
