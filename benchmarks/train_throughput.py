@@ -7,7 +7,8 @@ compiled and timed once the buffer is past ``learning_starts``:
 * environment-only throughput at the same count (``BipedEnv.step`` plus auto-reset with
   random actions, :func:`bipedrl.bench.bench_mjx`), and the learner's overhead
   ``1 - train / env_only``;
-* compile time of the chunk, peak device memory, the replay buffer's bytes per transition.
+* compile time of the chunk, peak device memory, the replay buffer's bytes per transition,
+  and the bytes of a buffer of 1M transitions at the ``gpu`` preset's 16,384 robots.
 
 The baseline is the conventional loop of CleanRL's ``dqn_jax.py``: one environment stepped on
 the CPU (the Gymnasium wrapper, JAX pinned to the CPU), a NumPy replay buffer on the host,
@@ -111,12 +112,21 @@ def bench_train(
     assert float(m["updated"]) == cfg.loop.chunk_steps, "timed chunks must all be learning"
     steps = chunks * cfg.loop.chunk_transitions()
     updates = chunks * cfg.loop.chunk_steps * cfg.dqn.updates_per_step
-    # The same buffer at the paper's 1M transitions, from its shapes alone (nothing allocated).
-    million = config.with_overrides(cfg, ["replay.capacity=1000000"])
+    # The same buffer holding the paper's 1M transitions at the gpu preset's robot count, from
+    # its shapes alone (nothing allocated).
+    robots = config.preset("gpu").loop.num_envs
+    million = config.with_overrides(
+        cfg,
+        [
+            "replay.capacity=1000000",
+            f"loop.num_envs={robots}",
+            f"loop.eval_every={max(cfg.loop.eval_every, robots * cfg.loop.chunk_steps)}",
+        ],
+    )
     one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[2:], x.dtype), state.buffer.data)
     sample = replay.Transition(one.obs, one.action, one.reward, one.obs, one.terminal, one.done)
-    rows, gap = million.replay.rows(num_envs), training.truncation_gap(env, million)
-    shapes = jax.eval_shape(lambda: replay.init(sample, rows, num_envs, gap))
+    rows, gap = million.replay.rows(robots), training.truncation_gap(env, million)
+    shapes = jax.eval_shape(lambda: replay.init(sample, rows, robots, gap))
     return {
         "robot": robot,
         "observation": observation,

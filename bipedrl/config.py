@@ -122,8 +122,8 @@ class ReplayConfig:
         capacity: transitions held (paper: 1,000,000); the buffer keeps
             ``capacity // num_envs`` vector steps of every environment.
         compact_obs: store ``env.observation=rich`` observations as int8 flags plus float16
-            physics quantities (:func:`bipedrl.replay.pack_obs`) instead of float32: 290
-            instead of 954 bytes per biped4 transition, 354 instead of 1,162 for biped6.
+            physics quantities (:func:`bipedrl.replay.pack_obs`) instead of float32: 154
+            instead of 486 bytes per biped4 transition, 186 instead of 590 for biped6.
             The learner sees the rounded values (relative error at most 2**-11); acting and
             evaluation see the exact ones. No effect on the binary state, already int8.
     """

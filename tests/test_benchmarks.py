@@ -30,9 +30,11 @@ def test_train_throughput_quick_measures_the_loop_and_the_host_baseline(tmp_path
     assert row["train_env_steps_per_s"] > 0 and row["updates_per_s"] > 0
     assert row["env_only_steps_per_s"] > 0 and row["chunk_compile_s"] > 0
     # Each observation once: 96 int8 flags, action, reward, two flags and the ring slot, and
-    # the ring of truncated steps' successors (one entry a robot, under a byte a transition).
+    # per robot one ring entry and the pending successor (under a byte a transition).
     assert 110 < row["replay_bytes_per_transition"] < 111
-    assert 110e6 < row["replay_bytes_1m"] < 111e6
+    # 1M transitions on 16,384 robots: 61 rows of 110 bytes, 2 more observations and a head
+    # per robot, the row and filled counters.
+    assert row["replay_bytes_1m"] == 61 * 16384 * 110 + 16384 * (2 * 96 + 4) + 8
     assert host["host_env_steps_per_s"] > 0 and host["host_updates_per_s"] > 0
 
 
