@@ -14,10 +14,10 @@ Each observation is stored once. A step's successor is the next row's observatio
 column (for the newest row, ``ReplayState.pending``), except after a step that ended its
 episode: a terminal step needs none (its value is not bootstrapped), and a truncated one
 (done, not terminal) keeps its true successor, from before the auto-reset, in a small ring
-per column (``ReplayState.final``). An environment
-truncates at most once per episode, so ``rows`` consecutive rows of a column hold at most
-``(rows - 1) // truncation_gap + 1`` truncated steps: the ring has that many entries
-(:func:`init`) and never overwrites one that a stored row still points to.
+per column (``ReplayState.final``). An environment truncates at most once per episode, so
+``rows`` consecutive rows of a column hold at most ``(rows - 1) // truncation_gap + 1``
+truncated steps: the ring has that many entries (:func:`init`) and never overwrites one
+that a stored row still points to.
 """
 
 from __future__ import annotations
