@@ -157,6 +157,11 @@ class ReplayState:
     filled: jax.Array
 
 
+def _row(t: Transition, slot: Any) -> Stored:
+    """What a row keeps of ``t``: all but ``next_obs``, and the ring ``slot``."""
+    return Stored(t.obs, t.action, t.reward, t.terminal, t.done, slot)
+
+
 def init(sample: Transition, rows: int, num_envs: int, truncation_gap: int = 1) -> ReplayState:
     """An empty buffer of ``rows * num_envs`` transitions.
 
@@ -176,14 +181,7 @@ def init(sample: Transition, rows: int, num_envs: int, truncation_gap: int = 1) 
         raise ValueError(f"rows={rows} and num_envs={num_envs} must both be >= 1")
     if truncation_gap < 1:
         raise ValueError(f"truncation_gap={truncation_gap} must be >= 1")
-    stored = Stored(
-        obs=sample.obs,
-        action=sample.action,
-        reward=sample.reward,
-        terminal=sample.terminal,
-        done=sample.done,
-        slot=jax.ShapeDtypeStruct((), jnp.int32),
-    )
+    stored = _row(sample, jax.ShapeDtypeStruct((), jnp.int32))
 
     def zeros(length: int, tree: Any) -> Any:
         return jax.tree.map(lambda x: jnp.zeros((length, num_envs, *x.shape), x.dtype), tree)
@@ -212,15 +210,9 @@ def add(state: ReplayState, batch: Transition) -> ReplayState:
     rows = state.data.action.shape[0]
     final_rows, num_envs = jax.tree.leaves(state.final)[0].shape[:2]
     truncated = batch.done & ~batch.terminal
-    stored = Stored(
-        obs=batch.obs,
-        action=batch.action,
-        reward=batch.reward,
-        terminal=batch.terminal,
-        done=batch.done,
-        slot=state.head,
+    data = jax.tree.map(
+        lambda buf, x: buf.at[state.row].set(x), state.data, _row(batch, state.head)
     )
-    data = jax.tree.map(lambda buf, x: buf.at[state.row].set(x), state.data, stored)
     column = jnp.arange(num_envs)
 
     def keep(ring: jax.Array, x: jax.Array) -> jax.Array:
