@@ -352,3 +352,21 @@ def test_compact_obs_needs_a_biped():
         training.obs_storage(ChainEnv(4), compact=True)
     pack, unpack = training.obs_storage(ChainEnv(4), compact=False)
     assert pack(3) == unpack(3) == 3
+
+
+def test_truncation_gap_sizes_the_ring_from_the_episode_length():
+    base = config.TrainConfig()
+    boot = dataclasses.replace(
+        base,
+        replay=config.ReplayConfig(capacity=6400),
+        loop=dataclasses.replace(base.loop, num_envs=64, chunk_steps=10, bootstrap_on_timeout=True),
+    )
+    # A truncation ends an episode, so two in one robot lie an episode length apart.
+    assert training.truncation_gap(make_env("biped4", "front"), boot) == 500
+    assert training.truncation_gap(ChainEnv(episode_length=20), boot) == 20
+    # An environment that does not say may truncate at any step: a ring entry per row.
+    assert training.truncation_gap(object(), boot) == 1
+    # Without bootstrapping on timeouts every episode end is terminal and nothing is kept:
+    # a gap of the buffer's rows leaves one entry per robot.
+    off = dataclasses.replace(boot, loop=dataclasses.replace(boot.loop, bootstrap_on_timeout=False))
+    assert training.truncation_gap(make_env("biped4", "front"), off) == 100
