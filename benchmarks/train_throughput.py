@@ -112,8 +112,8 @@ def bench_train(
     assert float(m["updated"]) == cfg.loop.chunk_steps, "timed chunks must all be learning"
     steps = chunks * cfg.loop.chunk_transitions()
     updates = chunks * cfg.loop.chunk_steps * cfg.dqn.updates_per_step
-    # The same buffer holding the paper's 1M transitions at the gpu preset's robot count, from
-    # its shapes alone (nothing allocated).
+    # The training state holding the paper's 1M transitions at the gpu preset's robot count,
+    # from its shapes alone (nothing allocated).
     robots = config.preset("gpu").loop.num_envs
     million = config.with_overrides(
         cfg,
@@ -123,10 +123,8 @@ def bench_train(
             f"loop.eval_every={max(cfg.loop.eval_every, robots * cfg.loop.chunk_steps)}",
         ],
     )
-    one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[2:], x.dtype), state.buffer.data)
-    sample = replay.Transition(one.obs, one.action, one.reward, one.obs, one.terminal, one.done)
-    rows, gap = million.replay.rows(robots), training.truncation_gap(env, million)
-    shapes = jax.eval_shape(lambda: replay.init(sample, rows, robots, gap))
+    key = jax.random.PRNGKey(0)
+    shapes = jax.eval_shape(lambda: training.init_state(env, learner, million, key, mesh))
     return {
         "robot": robot,
         "observation": observation,
@@ -144,7 +142,7 @@ def bench_train(
         "peak_device_bytes": _peak_bytes(),
         "replay_bytes_per_transition": replay.bytes_per_transition(state.buffer),
         "replay_capacity": cfg.replay.capacity,
-        "replay_bytes_1m": replay.nbytes(shapes),
+        "replay_bytes_1m": replay.nbytes(shapes.buffer),
     }
 
 

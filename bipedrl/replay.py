@@ -213,11 +213,12 @@ def add(state: ReplayState, batch: Transition) -> ReplayState:
     data = jax.tree.map(
         lambda buf, x: buf.at[state.row].set(x), state.data, _row(batch, state.head)
     )
+    # Only truncated steps write their ring entry: the others aim past its end and drop.
+    entry = jnp.where(truncated, state.head, final_rows)
     column = jnp.arange(num_envs)
 
     def keep(ring: jax.Array, x: jax.Array) -> jax.Array:
-        mask = truncated.reshape(truncated.shape + (1,) * (x.ndim - 1))
-        return ring.at[state.head, column].set(jnp.where(mask, x, ring[state.head, column]))
+        return ring.at[entry, column].set(x, mode="drop")
 
     return state.replace(
         data=data,
