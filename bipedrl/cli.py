@@ -29,7 +29,7 @@ def _policy_arguments(
     p: argparse.ArgumentParser, tasks: Sequence[str], episodes: int, seed_help: str
 ) -> None:
     """The options of the commands that run a policy (``eval``, ``render``)."""
-    from bipedrl.symmetry import Q_RULES
+    from bipedrl.config import Q_RULES
 
     p.add_argument("policy", help="run directory, or a shipped policy such as biped4/front")
     p.add_argument("--task", choices=tasks, help="task (default: the policy's own)")
@@ -46,10 +46,10 @@ def _policy_arguments(
     p.add_argument(
         "--mirror",
         choices=Q_RULES,
-        default="off",
         help="also consult each state's left-right mirror image: the mean or the max of the "
         "two views' action values, or right / left: act as the mirror image whenever the goal "
-        "is on the other side (default: %(default)s)",
+        "is on the other side; off: the network alone (default: the policy's own, from its "
+        "policy.json, else off)",
     )
     p.add_argument(
         "--physics",
@@ -272,7 +272,7 @@ def _policy_and_env(args: argparse.Namespace) -> tuple[Policy, BipedEnv]:
             "pass --task custom to reach these goals"
         )
     pol.check_env(env)
-    return dataclasses.replace(pol, mirror=args.mirror), env
+    return dataclasses.replace(pol, mirror=args.mirror or pol.mirror), env
 
 
 def parse_size(text: str) -> tuple[int, int]:

@@ -23,6 +23,11 @@ from bipedrl import _validate
 from bipedrl.env_config import TASK_NAMES, EnvConfig
 from bipedrl.networks import HEADS
 
+#: How :func:`bipedrl.symmetry.symmetric_q` combines a state's values with its mirror
+#: image's: not at all (``off``), their ``mean`` or ``max``, or by the goal's side
+#: (``right``, ``left``).
+Q_RULES = ("off", "mean", "max", "right", "left")
+
 LOSSES: tuple[str, ...] = ("huber", "mse")
 TARGET_UPDATES: tuple[str, ...] = ("hard", "polyak")
 
@@ -156,6 +161,10 @@ class LoopConfig:
         bootstrap_on_timeout: treat the episode-length timeout as a truncation and bootstrap
             through it. Off by default: the step counter is part of the observation, so the
             paper's timeout is a true terminal state of the MDP.
+        eval_mirror: the rule of :data:`Q_RULES` by which the evaluations' greedy policy also
+            consults each state's mirror image, and so by which the best parameters are
+            chosen; a policy loaded from the run acts by it too (unless its ``policy.json``
+            names another). Other than ``off`` it needs a biped environment.
     """
 
     num_envs: int = 1
@@ -165,6 +174,7 @@ class LoopConfig:
     eval_episodes: int = 10
     seed: int = 0
     bootstrap_on_timeout: bool = False
+    eval_mirror: str = "off"
 
     def __post_init__(self) -> None:
         _validate.number("loop.num_envs", self.num_envs, low=1, integer=True)
@@ -174,6 +184,7 @@ class LoopConfig:
         _validate.number("loop.eval_episodes", self.eval_episodes, low=1, integer=True)
         _validate.number("loop.seed", self.seed, low=0, high=2**32 - 1, integer=True)
         _validate.boolean("loop.bootstrap_on_timeout", self.bootstrap_on_timeout)
+        _validate.choice("loop.eval_mirror", self.eval_mirror, Q_RULES)
 
     def chunk_transitions(self) -> int:
         """Transitions per jitted chunk: ``num_envs * chunk_steps``."""

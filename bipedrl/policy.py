@@ -12,10 +12,15 @@ import jax
 import jax.numpy as jnp
 
 from bipedrl import _validate, checkpoint, dqn, evaluate, symmetry
-from bipedrl.config import TrainConfig
+from bipedrl.config import Q_RULES, TrainConfig
 
 #: Shipped policies live in ``bipedrl/policies/<robot>/<task>/`` (each a run directory).
 POLICIES_DIR = pathlib.Path(__file__).parent / "policies"
+
+#: Optional file of a run directory or policy folder: ``{"mirror": RULE}``, the rule of
+#: :data:`bipedrl.config.Q_RULES` the policy acts by when loaded (absent: the run's
+#: ``loop.eval_mirror``, the rule its best parameters were chosen by).
+POLICY_FILE = "policy.json"
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -33,7 +38,7 @@ class Policy:
         observation_size: inputs the network takes.
         meta: the evaluation metrics saved with the parameters.
         mirror: how the policy also consults the left-right mirror image of each state
-            (:data:`bipedrl.symmetry.Q_RULES`; :func:`bipedrl.symmetry.symmetric_q`): ``off``
+            (:data:`bipedrl.config.Q_RULES`; :func:`bipedrl.symmetry.symmetric_q`): ``off``
             (the network alone), ``mean`` or ``max`` of the two views, or ``right`` / ``left``
             (the view that puts the goal on that side).
     """
@@ -49,7 +54,7 @@ class Policy:
     mirror: str = "off"
 
     def __post_init__(self) -> None:
-        _validate.choice("mirror", self.mirror, symmetry.Q_RULES)
+        _validate.choice("mirror", self.mirror, Q_RULES)
 
     @property
     def robot(self) -> str:
@@ -122,10 +127,34 @@ def write_env_spec(run_dir: pathlib.Path, env: Any) -> None:
     (pathlib.Path(run_dir) / "env.json").write_text(json.dumps(spec))
 
 
+def _read_mirror(run_dir: pathlib.Path, default: str) -> str:
+    """The mirror rule of ``run_dir``'s :data:`POLICY_FILE` (``default`` without one).
+
+    Raises:
+        CheckpointError: the file is not JSON of the form ``{"mirror": RULE}``, naming the
+            allowed rules.
+    """
+    path = run_dir / POLICY_FILE
+    if not path.is_file():
+        return default
+    try:
+        spec = json.loads(path.read_text())
+    except ValueError as e:
+        raise checkpoint.CheckpointError(f"{path}: not JSON ({e})") from e
+    if not (isinstance(spec, dict) and set(spec) == {"mirror"}) or spec["mirror"] not in Q_RULES:
+        raise checkpoint.CheckpointError(
+            f'{path}: must be {{"mirror": RULE}} with RULE one of {", ".join(Q_RULES)};'
+            f" got {spec!r}"
+        )
+    return spec["mirror"]
+
+
 def load_policy(
     name_or_dir: str | pathlib.Path, stage: int | None = None, env: Any = None
 ) -> Policy:
-    """The best evaluated parameters of a run as a stand-alone :class:`Policy`.
+    """The best evaluated parameters of a run as a stand-alone :class:`Policy`, acting by the
+    mirror rule of its :data:`POLICY_FILE`, else the one its evaluations chose it by
+    (``loop.eval_mirror``).
 
     Args:
         name_or_dir: a run directory, or a shipped policy's name such as ``"biped4/front"``.
@@ -146,6 +175,7 @@ def load_policy(
         spec = {k: int(spec[k]) for k in ("num_actions", "motors", "observation_size")}
     except (ValueError, KeyError, TypeError) as e:
         raise checkpoint.CheckpointError(f"{spec_path}: not a valid env spec ({e!r})") from e
+    mirror = _read_mirror(run_dir, cfg.loop.eval_mirror)
     plan = cfg.stage_plan()
     indices = [stage] if stage is not None else list(range(len(plan)))[::-1]
     learner = dqn.make_learner(cfg.dqn, spec["num_actions"], spec["motors"])
@@ -174,6 +204,7 @@ def load_policy(
             motors=spec["motors"],
             observation_size=spec["observation_size"],
             meta=meta,
+            mirror=mirror,
         )
         if env is not None:
             policy.check_env(env)
@@ -186,18 +217,22 @@ def export_policy(
     dest: pathlib.Path | str,
     figures: dict[str, Any] | None = None,
     stage: int | None = None,
+    mirror: str | None = None,
 ) -> pathlib.Path:
     """Copy a run's best parameters, with what loads them, into a small policy folder.
 
-    ``dest`` gets ``config.json``, ``env.json``, the stage's ``best/`` checkpoint and, where
-    given, ``eval.json`` (evaluation figures); :func:`load_policy` reads it like a run
-    directory. Shipped policies are exported into ``POLICIES_DIR/<robot>/<task>``.
+    ``dest`` gets ``config.json``, ``env.json``, the stage's ``best/`` checkpoint, where given
+    ``eval.json`` (evaluation figures), and :data:`POLICY_FILE` where the rule it acts by is
+    not its config's ``loop.eval_mirror``; :func:`load_policy` reads it like a run directory.
+    Shipped policies are exported into ``POLICIES_DIR/<robot>/<task>``.
 
     Args:
         run_dir: a run directory.
         dest: the new folder; it must not exist (nothing is overwritten).
         figures: evaluation figures to keep beside it (``bipedrl eval --json``).
         stage: which stage's best (default: the last stage that has one).
+        mirror: the rule of :data:`bipedrl.config.Q_RULES` the exported policy acts by
+            (default: the run's own, as :func:`load_policy` finds it).
 
     Returns:
         ``dest``.
@@ -205,9 +240,13 @@ def export_policy(
     Raises:
         CheckpointError: no loadable best checkpoint in ``run_dir``.
         FileExistsError: ``dest`` exists.
+        ValueError: ``mirror`` is not one of the rules.
     """
+    if mirror is not None:
+        _validate.choice("mirror", mirror, Q_RULES)
     run_dir, dest = pathlib.Path(run_dir), pathlib.Path(dest)
     pol = load_policy(run_dir, stage=stage)
+    rule = pol.mirror if mirror is None else mirror
     if dest.exists():
         raise FileExistsError(f"{dest}: exists; export into a new folder")
     source = checkpoint.stage_dir(run_dir, pol.stage, pol.task)
@@ -219,5 +258,7 @@ def export_policy(
     shutil.copytree(source / "best", tmp / source.name / "best")
     if figures is not None:
         (tmp / "eval.json").write_text(json.dumps(figures, indent=1) + "\n")
+    if rule != pol.config.loop.eval_mirror:
+        (tmp / POLICY_FILE).write_text(json.dumps({"mirror": rule}) + "\n")
     tmp.rename(dest)
     return dest

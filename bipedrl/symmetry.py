@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 
 from bipedrl import _validate, actions, encoding, replay, robots
+from bipedrl.config import Q_RULES
 
 #: Positions and axes closer than this count as equal, metres (or unit-vector components).
 TOLERANCE = 1e-6
@@ -298,11 +299,6 @@ def mirror_batch(batch: replay.Batch, key: jax.Array, m: Mirror) -> replay.Batch
         action=pick(batch.action, jnp.asarray(m.actions)[batch.action]),
         next_obs=pick(batch.next_obs, mirror_obs(batch.next_obs, m)),
     )
-
-
-#: How :func:`symmetric_q` combines a state's values with its mirror image's: not at all
-#: (``off``), their ``mean`` or ``max``, or by the goal's side (``right``, ``left``).
-Q_RULES = ("off", "mean", "max", "right", "left")
 
 
 def goal_side(obs: jax.Array, motors: int) -> jax.Array:

@@ -166,14 +166,23 @@ def truncation_gap(env: Env, cfg: TrainConfig) -> int:
     return length if isinstance(length, int) and length >= 1 else 1
 
 
-def _mirror_of(env: Env) -> symmetry.Mirror:
+def _mirror_of(env: Env, field: str = "dqn.mirror=true") -> symmetry.Mirror:
     spec = getattr(env, "spec", None)
     if spec is None:
         raise ValueError(
-            f"dqn.mirror=true needs a biped environment (bipedrl.make_env); "
+            f"{field} needs a biped environment (bipedrl.make_env); "
             f"{type(env).__name__} has no robot to mirror"
         )
     return symmetry.motor_mirror(spec.model, spec.name)
+
+
+def eval_q_values(env: Env, learner: dqn.Learner, rule: str) -> evaluate.QFunction:
+    """The action values the stage's evaluations act by: ``(params, obs (B, D)) -> (B, A)``,
+    the network's own (``rule`` ``off``) or :func:`bipedrl.symmetry.symmetric_q`'s by
+    ``rule`` (``loop.eval_mirror``)."""
+    if rule == "off":
+        return learner.q_values
+    return symmetry.symmetric_q(learner.q_values, _mirror_of(env, f"loop.eval_mirror={rule}"), rule)
 
 
 def make_chunk(
@@ -553,7 +562,12 @@ def _train_stage(
         state, evals, best_score, wall_before = _resume(ckpt, state)
         chunk = make_chunk(env, learner, cfg, stage, teacher_params is not None, mesh)
         evaluator = jax.jit(
-            evaluate.make_evaluator(env, learner.q_values, cfg.loop.eval_episodes, mesh=mesh)
+            evaluate.make_evaluator(
+                env,
+                eval_q_values(env, learner, cfg.loop.eval_mirror),
+                cfg.loop.eval_episodes,
+                mesh=mesh,
+            )
         )
         teacher_arg = teacher_params if teacher_params is not None else np.zeros((), np.float32)
         transitions = int(distributed.to_host(state.transitions))

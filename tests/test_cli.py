@@ -19,15 +19,30 @@ TINY = [
     "dqn.random_steps=500",
     "--set",
     "loop.eval_episodes=1",
+    "--set",
+    "loop.eval_mirror=mean",
     "--quiet",
 ]
+
+#: The mirror rule of each evaluator the tiny run's training built.
+TRAINED_RULES: list[str] = []
 
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
+    from bipedrl import training
+
     run_dir = tmp_path_factory.mktemp("cli") / "run"
-    code = cli.main(["train", "--preset", "quick", "--task", "front", "-o", str(run_dir), *TINY])
-    assert code == 0
+    build = training.eval_q_values
+
+    def spy(env, learner, rule):
+        TRAINED_RULES.append(rule)
+        return build(env, learner, rule)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(training, "eval_q_values", spy)
+        argv = ["train", "--preset", "quick", "--task", "front", "-o", str(run_dir), *TINY]
+        assert cli.main(argv) == 0
     return run_dir
 
 
@@ -54,7 +69,8 @@ def test_eval_prints_the_figures_as_json(tiny_run, capsys):
     assert out["episodes"] == 1
     assert -1.0 <= out["score"] <= 1.0
     assert out["task"] == "front" and out["goals"] == [[0.25, 0.0, 0.0]]
-    assert out["mirror"] == "off"
+    assert out["mirror"] == "mean", "the rule its training evaluations chose it by"
+    assert TRAINED_RULES == ["mean"], "training evaluated by loop.eval_mirror"
 
 
 def test_eval_mirror_and_physics_are_recorded_and_checked(tiny_run, capsys):
@@ -70,6 +86,25 @@ def test_eval_mirror_and_physics_are_recorded_and_checked(tiny_run, capsys):
         cli.main(["eval", str(tiny_run), "--mirror", "sideways"])
     assert e.value.code == 2
     assert "--mirror: invalid choice: 'sideways'" in capsys.readouterr().err
+
+
+def test_eval_acts_by_the_exported_mirror_rule_unless_told_otherwise(tiny_run, tmp_path, capsys):
+    from bipedrl.policy import POLICY_FILE, export_policy
+
+    assert not (export_policy(tiny_run, tmp_path / "own") / POLICY_FILE).exists(), "its config's"
+    dest = export_policy(tiny_run, tmp_path / "max", mirror="max")
+    assert json.loads((dest / POLICY_FILE).read_text()) == {"mirror": "max"}
+    capsys.readouterr()
+    for extra, rule in (([], "max"), (["--mirror", "off"], "off")):
+        assert cli.main(["eval", str(dest), "--episodes", "1", "--json", *extra]) == 0
+        assert json.loads(capsys.readouterr().out)["mirror"] == rule
+    with pytest.raises(ValueError, match="mirror='sideways' is not allowed"):
+        export_policy(tiny_run, tmp_path / "bad", mirror="sideways")
+    assert not (tmp_path / "bad").exists()
+    (dest / POLICY_FILE).write_text('{"mirror": "both"}')
+    assert cli.main(["eval", str(dest), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert POLICY_FILE in err and "off, mean, max, right, left" in err and "both" in err
 
 
 def test_plot_writes_a_png(tiny_run, tmp_path):

@@ -28,6 +28,7 @@ def test_shipped_policy_loads_by_name_and_matches_its_robot(name):
     assert policy.task == task and policy.config.env.robot == robot
     figures = json.loads((POLICIES_DIR / name / "eval.json").read_text())
     assert figures["eval_cpu"]["episodes"] == 100 * env.num_goals
+    assert figures["eval_cpu"].get("mirror", "off") == policy.mirror, "figures of its own rule"
 
 
 def test_shipped_biped4_front_reaches_its_goal_on_the_cpu(capsys):

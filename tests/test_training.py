@@ -90,6 +90,13 @@ def test_best_is_replaced_only_when_the_score_is_higher(chain_run):
     assert marked == running
 
 
+def test_evaluations_mirror_only_a_biped():
+    learner = dqn.make_learner(_cfg().dqn, 3, 0)
+    assert training.eval_q_values(ChainEnv(CHAIN), learner, "off") is learner.q_values
+    with pytest.raises(ValueError, match="loop.eval_mirror=mean needs a biped environment"):
+        training.eval_q_values(ChainEnv(CHAIN), learner, "mean")
+
+
 def test_load_policy_picks_the_trainers_actions(chain_run):
     run_dir, _ = chain_run
     policy = load_policy(run_dir)
