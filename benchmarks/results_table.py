@@ -7,7 +7,13 @@ the file. One row per run: success, falls, timeouts, score, steps to goal, energ
 walked, cost of transport, transitions of the run and of its best chunk, episodes and wall
 time to that chunk.
 
+With ``--evals``, each argument is a ``bipedrl eval --json`` file instead, and each row its
+figures to a tenth of a percent (the differences between mirror rules are a few episodes):
+file, mirror rule, episodes, success, falls, timeouts, score, steps to goal, energy per metre
+walked and cost of transport.
+
     python benchmarks/results_table.py OUT/b4_front_abs OUT/b6_front_abs=other.eval.json
+    python benchmarks/results_table.py --evals docs/data/2026-12-18-cpu/mirror-rules/*.json
 """
 
 from __future__ import annotations
@@ -18,6 +24,8 @@ import pathlib
 from collections.abc import Sequence
 
 from bipedrl import robots
+from bipedrl.checkpoint import CheckpointError
+from bipedrl.policy import resolve
 
 #: Tasks whose goals are at the start: energy per metre is not reported for them.
 NO_TRAVEL = ("balance", "turn")
@@ -30,6 +38,10 @@ HEADER = (
     "| run | success | falls | timeouts | score | steps to goal | energy per metre "
     "| cost of transport | env steps: run (best at) | episodes to best | wall to best |\n"
     "|---|---|---|---|---|---|---|---|---|---|---|"
+)
+EVAL_HEADER = (
+    "| evaluation | mirror | episodes | success | falls | timeouts | score | steps to goal "
+    "| energy per metre | cost of transport |\n|---|---|---|---|---|---|---|---|---|---|"
 )
 
 
@@ -90,26 +102,33 @@ def _millions(n: int | None) -> str:
     return "–" if n is None else f"{n / 1e6:.1f}M"
 
 
-def row(label: str, ev: dict, summary: dict, mass_kg: float) -> str:
-    """One markdown row from an evaluation JSON and a :func:`training_summary`."""
-    pct = lambda x: f"{100 * x:.0f} %"  # noqa: E731
+def _figures(ev: dict, mass_kg: float, decimals: int) -> list[str]:
+    """Success, falls, timeouts (percent to ``decimals`` places), score, steps to goal,
+    energy per metre walked (J/m) and cost of transport of an evaluation JSON."""
+    pct = lambda x: f"{100 * x:.{decimals}f} %"  # noqa: E731
     steps = f"{ev['mean_steps_to_goal']:.0f}" if ev["success_rate"] > 0 else "–"
     if ev["task"] not in NO_TRAVEL and ev["distance_m"] >= MIN_DISTANCE_M:
         per_m = ev["energy_per_episode_j"] / ev["distance_m"]
         energy, cot = f"{per_m:,.0f} J/m", f"{per_m / (mass_kg * GRAVITY):.1f}"
     else:
         energy = cot = "–"
+    rates = [pct(ev[k]) for k in ("success_rate", "fall_rate", "timeout_rate")]
+    return [*rates, f"{ev['score']:.2f}", steps, energy, cot]
+
+
+def eval_row(label: str, ev: dict, mass_kg: float) -> str:
+    """One ``--evals`` markdown row of an evaluation JSON."""
+    cells = [label, ev.get("mirror", "off"), str(ev["episodes"]), *_figures(ev, mass_kg, 1)]
+    return "| " + " | ".join(cells) + " |"
+
+
+def row(label: str, ev: dict, summary: dict, mass_kg: float) -> str:
+    """One markdown row from an evaluation JSON and a :func:`training_summary`."""
     best_e = "–" if summary["best_episodes"] is None else f"{summary['best_episodes']:,}"
     wall = "–" if summary["best_wall_s"] is None else f"{summary['best_wall_s']:.0f} s"
     cells = [
         label,
-        pct(ev["success_rate"]),
-        pct(ev["fall_rate"]),
-        pct(ev["timeout_rate"]),
-        f"{ev['score']:.2f}",
-        steps,
-        energy,
-        cot,
+        *_figures(ev, mass_kg, 0),
         f"{_millions(summary['run_transitions'])} ({_millions(summary['best_transitions'])})",
         best_e,
         wall,
@@ -121,7 +140,19 @@ def main(argv: list[str] | None = None) -> None:
     """Print the header and one row per RUN."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", metavar="RUN", help="run directory, or RUN=EVAL.json")
+    p.add_argument("--evals", action="store_true", help="each RUN is a bipedrl eval --json file")
     args = p.parse_args(argv)
+    if args.evals:
+        print(EVAL_HEADER)
+        for name in args.runs:
+            try:
+                ev = json.loads(pathlib.Path(name).read_text())
+                policy = resolve(ev["policy"])
+                robot = json.loads((policy / "config.json").read_text())["env"]["robot"]
+            except (OSError, json.JSONDecodeError, KeyError, CheckpointError) as e:
+                raise SystemExit(f"{name}: {e}") from None
+            print(eval_row(pathlib.Path(name).stem, ev, robot_mass_kg(robot)))
+        return
     print(HEADER)
     for run in args.runs:
         run_dir, ev_path = eval_path(run)

@@ -335,6 +335,7 @@ def _eval(args: argparse.Namespace) -> int:
         "task": env.cfg.task,
         "goals": goals,
         "mirror": pol.mirror,
+        "seed": args.seed,
         "physics": dataclasses.asdict(env.cfg.physics),
         **figures,
     }

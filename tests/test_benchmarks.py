@@ -135,6 +135,22 @@ def test_results_table_reproduces_the_committed_front_rows(capsys):
     ]  # fmt: skip
 
 
+def test_results_table_prints_evaluations_to_a_tenth_of_a_percent(capsys, tmp_path):
+    data = ROOT / "docs" / "data" / "2026-12-18-cpu" / "mirror-rules"
+    _script("results_table").main(["--evals", str(data / "biped4_three.mean.s1.json")])
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    cells = [c.strip() for c in last.strip("|").split("|")]
+    # docs/results.md, "The mirror rule": biped4/three with mean, 600 episodes of seed 1.
+    assert cells == [
+        "biped4_three.mean.s1", "mean", "600", "97.7 %", "2.3 %", "0.0 %", "0.95", "184",
+        "125 J/m", "6.4",
+    ]  # fmt: skip
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"policy": "biped9/front"}')
+    with pytest.raises(SystemExit, match="bad.json: biped9/front: neither a run directory"):
+        _script("results_table").main(["--evals", str(bad)])
+
+
 def test_results_table_adds_earlier_stages_to_the_last_stages_best():
     summary = _script("results_table").training_summary(
         [
