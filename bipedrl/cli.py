@@ -48,8 +48,8 @@ def _policy_arguments(
         choices=Q_RULES,
         help="also consult each state's left-right mirror image: the mean or the max of the "
         "two views' action values, or right / left: act as the mirror image whenever the goal "
-        "is on the other side; off: the network alone (default: the policy's own, from its "
-        "policy.json, else off)",
+        "is on the other side; off: the network alone (default: the policy's own: its "
+        "policy.json, else its run's loop.eval_mirror)",
     )
     p.add_argument(
         "--physics",
