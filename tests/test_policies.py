@@ -40,3 +40,31 @@ def test_shipped_biped4_front_reaches_its_goal_on_the_cpu(capsys):
     assert out["success_rate"] >= 14 / 16, "the shipped policy reaches its goal"
     assert out["fall_rate"] <= 1 / 16
     assert out["mean_steps_to_goal"] > 0
+
+
+def _figures(ev: dict) -> str:
+    """``ev`` as results.md's status table writes it: "success / falls / score (episodes)"."""
+    pct = [f"{round(ev[k] * 100, 1):g}" for k in ("success_rate", "fall_rate")]
+    return f"{pct[0]} / {pct[1]} / {ev['score']:.2f} ({ev['episodes']})"
+
+
+def _status_rows() -> dict[str, list[str]]:
+    """docs/results.md's "Where each behaviour stands" rows, by policy name -> their cells."""
+    text = (POLICIES_DIR.parent.parent / "docs" / "results.md").read_text()
+    table = text.split("## Where each behaviour stands", 1)[1].split("\n\n")[2]
+    rows = {}
+    for line in table.splitlines()[2:]:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        behaviour = cells[1].split()[0].strip("`,")
+        rows[f"{cells[0]}/{behaviour}"] = cells
+    return rows
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_results_status_table_states_each_shipped_policys_own_figures(name):
+    row = _status_rows()[name]
+    figures = json.loads((POLICIES_DIR / name / "eval.json").read_text())
+    assert _figures(figures["eval_cpu"]) in row[2], f"seed 0 of {name}: {row[2]}"
+    if "eval_cpu_seed1" in figures:
+        assert _figures(figures["eval_cpu_seed1"]) in row[3], f"seed 1 of {name}: {row[3]}"
+    assert row[6] == figures["eval_cpu"].get("mirror", "off")
