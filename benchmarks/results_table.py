@@ -10,10 +10,13 @@ time to that chunk.
 With ``--evals``, each argument is a ``bipedrl eval --json`` file instead, and each row its
 figures to a tenth of a percent (the differences between mirror rules are a few episodes):
 file, mirror rule, episodes, success, falls, timeouts, score, steps to goal, energy per metre
-walked and cost of transport.
+walked and cost of transport. ``--pool`` adds a row of all of them together (one policy, one
+task, several seeds) and the 95 % Wilson intervals of its success and fall rates.
 
     python benchmarks/results_table.py OUT/b4_front_abs OUT/b6_front_abs=other.eval.json
     python benchmarks/results_table.py --evals docs/data/2026-12-18-cpu/mirror-rules/*.json
+    python benchmarks/results_table.py --evals --pool \
+        docs/data/2026-12-18-cpu/three-generation-mean/eval_seed{0,1_600,2}.json
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from collections.abc import Sequence
 
 from bipedrl import robots
 from bipedrl.checkpoint import CheckpointError
+from bipedrl.evaluate import wilson_interval
 from bipedrl.policy import resolve
 
 #: Tasks whose goals are at the start: energy per metre is not reported for them.
@@ -122,6 +126,36 @@ def eval_row(label: str, ev: dict, mass_kg: float) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+def pool(evals: Sequence[dict]) -> dict:
+    """The evaluations of one task as one: rates, score, energy and travel weighted by
+    episodes, steps to goal by successes. Raises ValueError naming the differing tasks."""
+    tasks = sorted({ev["task"] for ev in evals})
+    if len(tasks) != 1:
+        raise ValueError(f"--pool needs evaluations of one task; these are of {', '.join(tasks)}")
+    n = sum(ev["episodes"] for ev in evals)
+    mean = lambda key: sum(ev[key] * ev["episodes"] for ev in evals) / n  # noqa: E731
+    wins = [ev["success_rate"] * ev["episodes"] for ev in evals]
+    steps = sum(w * ev["mean_steps_to_goal"] for w, ev in zip(wins, evals, strict=True))
+    keys = ("success_rate", "fall_rate", "timeout_rate", "score", "energy_per_episode_j")
+    return {
+        "task": tasks[0],
+        "mirror": "/".join(sorted({ev.get("mirror", "off") for ev in evals})),
+        "episodes": n,
+        "mean_steps_to_goal": steps / max(sum(wins), 1e-9),
+        "distance_m": mean("distance_m"),
+        **{k: mean(k) for k in keys},
+    }
+
+
+def interval_line(ev: dict) -> str:
+    """The 95 % Wilson intervals of an evaluation's success and fall rates, in percent."""
+    cells = []
+    for name, key in (("success", "success_rate"), ("falls", "fall_rate")):
+        low, high = wilson_interval(min(max(ev[key], 0.0), 1.0), ev["episodes"])
+        cells.append(f"{name} {100 * ev[key]:.1f} % ({100 * low:.1f}–{100 * high:.1f} %)")
+    return f"95 % intervals over {ev['episodes']} episodes: " + ", ".join(cells)
+
+
 def row(label: str, ev: dict, summary: dict, mass_kg: float) -> str:
     """One markdown row from an evaluation JSON and a :func:`training_summary`."""
     best_e = "–" if summary["best_episodes"] is None else f"{summary['best_episodes']:,}"
@@ -141,9 +175,13 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", metavar="RUN", help="run directory, or RUN=EVAL.json")
     p.add_argument("--evals", action="store_true", help="each RUN is a bipedrl eval --json file")
+    p.add_argument("--pool", action="store_true", help="with --evals: add all of them as one row")
     args = p.parse_args(argv)
+    if args.pool and not args.evals:
+        raise SystemExit("--pool pools evaluation files: give --evals too")
     if args.evals:
         print(EVAL_HEADER)
+        evals, robots_seen = [], set()
         for name in args.runs:
             try:
                 ev = json.loads(pathlib.Path(name).read_text())
@@ -151,7 +189,18 @@ def main(argv: list[str] | None = None) -> None:
                 robot = json.loads((policy / "config.json").read_text())["env"]["robot"]
             except (OSError, json.JSONDecodeError, KeyError, CheckpointError) as e:
                 raise SystemExit(f"{name}: {e}") from None
+            evals.append(ev)
+            robots_seen.add(robot)
             print(eval_row(pathlib.Path(name).stem, ev, robot_mass_kg(robot)))
+        if args.pool:
+            if len(robots_seen) != 1:
+                raise SystemExit(f"--pool needs one robot; these are of {sorted(robots_seen)}")
+            try:
+                pooled = pool(evals)
+            except ValueError as e:
+                raise SystemExit(str(e)) from None
+            print(eval_row(f"pooled ({len(evals)} evaluations)", pooled, robot_mass_kg(robot)))
+            print(f"\n{interval_line(pooled)}")
         return
     print(HEADER)
     for run in args.runs:

@@ -340,6 +340,9 @@ def _eval(args: argparse.Namespace) -> int:
         **figures,
     }
     figures["episodes"] = int(figures["episodes"])
+    for key in ("success", "fall"):  # 95 % intervals: what the episode count can tell apart
+        low, high = evaluate.wilson_interval(figures[f"{key}_rate"], figures["episodes"])
+        figures[f"{key}_ci95"] = [round(low, 4), round(high, 4)]
     if args.json:
         print(json.dumps(figures))
     else:

@@ -6,6 +6,7 @@ episodes; with terminal rewards of +1 (goal) and -1 (fall or timeout) it runs fr
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import jax
@@ -24,6 +25,22 @@ QFunction = Callable[[Params, jax.Array], jax.Array]
 def num_goals(env: Env) -> int:
     """Goals of the environment's task (1 for environments without goals)."""
     return int(getattr(env, "num_goals", 1))
+
+
+def wilson_interval(rate: float, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval ``(low, high)`` of a proportion ``rate`` observed over ``n`` trials.
+
+    ``z`` = 1.96 gives the 95 % interval. It stays inside [0, 1] and is not empty at rates of
+    0 or 1 (0 falls in 100 episodes: up to 3.7 %), where the normal approximation fails.
+    """
+    if n <= 0:
+        raise ValueError(f"n={n}: a proportion needs at least one trial")
+    if not 0.0 <= rate <= 1.0:
+        raise ValueError(f"rate={rate}: a proportion lies in [0, 1]")
+    z2 = z * z
+    centre = (rate + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * math.sqrt(rate * (1 - rate) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def make_evaluator(

@@ -151,6 +151,32 @@ def test_results_table_prints_evaluations_to_a_tenth_of_a_percent(capsys, tmp_pa
         _script("results_table").main(["--evals", str(bad)])
 
 
+def test_results_table_pools_seeds_with_their_intervals(capsys):
+    data = ROOT / "docs" / "data" / "2026-12-18-cpu"
+    seeds = [data / "three-generation-mean" / f"eval_seed{s}.json" for s in ("0", "1_600", "2")]
+    _script("results_table").main(["--evals", "--pool", *map(str, seeds)])
+    lines = capsys.readouterr().out.strip().splitlines()
+    cells = [c.strip() for c in lines[-3].strip("|").split("|")]
+    # docs/results.md, "`three` chosen under the rule it acts by": 1,174 of 1,200, 23 falls.
+    assert cells[:7] == [
+        "pooled (3 evaluations)",
+        "mean",
+        "1200",
+        "97.8 %",
+        "1.9 %",
+        "0.3 %",
+        "0.96",
+    ]
+    assert lines[-1] == (
+        "95 % intervals over 1200 episodes: success 97.8 % (96.8–98.5 %), falls 1.9 % (1.3–2.9 %)"
+    )
+    far = data / "mirror-rules" / "biped4_far.mean.s0.json"
+    with pytest.raises(SystemExit, match="one task; these are of far, three"):
+        _script("results_table").main(["--evals", "--pool", str(seeds[0]), str(far)])
+    with pytest.raises(SystemExit, match="give --evals too"):
+        _script("results_table").main(["--pool", str(seeds[0])])
+
+
 def test_results_table_adds_earlier_stages_to_the_last_stages_best():
     summary = _script("results_table").training_summary(
         [

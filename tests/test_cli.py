@@ -68,6 +68,9 @@ def test_eval_prints_the_figures_as_json(tiny_run, capsys):
         assert key in out, key
     assert out["episodes"] == 1
     assert -1.0 <= out["score"] <= 1.0
+    for key in ("success", "fall"):  # one episode tells little: a wide interval around it
+        low, high = out[f"{key}_ci95"]
+        assert low <= out[f"{key}_rate"] <= high and high - low > 0.7
     assert out["task"] == "front" and out["goals"] == [[0.25, 0.0, 0.0]]
     assert out["mirror"] == "mean", "the rule its training evaluations chose it by"
     assert out["seed"] == 0

@@ -321,6 +321,21 @@ def test_evaluator_counts_every_goal():
 
 
 @pytest.mark.parametrize(
+    ("rate", "n", "low", "high"),
+    [(0.5, 100, 0.4038, 0.5962), (0.0, 100, 0.0, 0.0370), (1.0, 10, 0.7225, 1.0)],
+)
+def test_wilson_interval_matches_the_textbook_values(rate, n, low, high):
+    assert evaluate.wilson_interval(rate, n) == pytest.approx((low, high), abs=1e-4)
+
+
+def test_wilson_interval_refuses_what_is_not_a_proportion():
+    with pytest.raises(ValueError, match="n=0"):
+        evaluate.wilson_interval(0.5, 0)
+    with pytest.raises(ValueError, match=r"rate=1.2: a proportion lies in \[0, 1\]"):
+        evaluate.wilson_interval(1.2, 10)
+
+
+@pytest.mark.parametrize(
     ("observation", "compact", "stored"),
     [("rich", True, 154), ("rich", False, 486), ("binary", True, 110)],
 )
