@@ -102,6 +102,11 @@ def training_summary(rows: Sequence[dict]) -> dict:
     return out
 
 
+def _policy_robot(policy: str) -> str:
+    """The robot of the policy an evaluation names (evaluations before session 20 lack it)."""
+    return json.loads((resolve(policy) / "config.json").read_text())["env"]["robot"]
+
+
 def _millions(n: int | None) -> str:
     return "–" if n is None else f"{n / 1e6:.1f}M"
 
@@ -185,8 +190,7 @@ def main(argv: list[str] | None = None) -> None:
         for name in args.runs:
             try:
                 ev = json.loads(pathlib.Path(name).read_text())
-                policy = resolve(ev["policy"])
-                robot = json.loads((policy / "config.json").read_text())["env"]["robot"]
+                robot = ev.get("robot") or _policy_robot(ev["policy"])
             except (OSError, json.JSONDecodeError, KeyError, CheckpointError) as e:
                 raise SystemExit(f"{name}: {e}") from None
             evals.append(ev)

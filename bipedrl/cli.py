@@ -332,6 +332,7 @@ def _eval(args: argparse.Namespace) -> int:
     goals = env.task.goals.astype(float).round(6).tolist()
     figures = {
         "policy": str(args.policy),
+        "robot": env.cfg.robot,
         "task": env.cfg.task,
         "goals": goals,
         "mirror": pol.mirror,

@@ -145,6 +145,10 @@ def test_results_table_prints_evaluations_to_a_tenth_of_a_percent(capsys, tmp_pa
         "biped4_three.mean.s1", "mean", "600", "97.7 %", "2.3 %", "0.0 %", "0.95", "184",
         "125 J/m", "6.4",
     ]  # fmt: skip
+    moved = json.loads((data / "biped4_three.mean.s1.json").read_text())
+    (tmp_path / "moved.json").write_text(json.dumps({**moved, "policy": "gone", "robot": "biped4"}))
+    _script("results_table").main(["--evals", str(tmp_path / "moved.json")])
+    assert capsys.readouterr().out.splitlines()[-1].endswith("| 125 J/m | 6.4 |"), "its own robot"
     bad = tmp_path / "bad.json"
     bad.write_text('{"policy": "biped9/front"}')
     with pytest.raises(SystemExit, match="bad.json: biped9/front: neither a run directory"):
