@@ -208,7 +208,8 @@ class StageConfig:
         init_from_teacher: start the new network from the teacher's parameters instead of a
             fresh initialisation (on the first stage only with ``TrainConfig.teacher``).
         handover_steps: 0: the teacher acts for the whole stage; otherwise the learner's own
-            epsilon-greedy policy acts after this many transitions of the stage.
+            epsilon-greedy policy acts after this many transitions of the stage, at
+            ``dqn.epsilon_end`` (a stage with a teacher does not follow the epsilon schedule).
     """
 
     task: str

@@ -250,13 +250,16 @@ def make_chunk(
         here = jax.lax.axis_index(distributed.AXIS)
         k_act, k_teach, k_reset, k_upd = (jax.random.fold_in(k, here) for k in local)
         obs = s.env_state.obs
-        eps = dqn.epsilon(d, s.transitions)
-        act = learner.act(s.learner.params.online, obs, k_act, eps)
         if teacher:
             taught = learner.act(teacher_params, obs, k_teach, stage.teacher_epsilon)
             handed = (stage.handover_steps > 0) & (s.transitions >= stage.handover_steps)
             late = learner.act(s.learner.params.online, obs, k_act, d.epsilon_end)
             act = jnp.where(handed, late, taught)
+            # The random-action rate that acted, for the metrics: not the epsilon schedule.
+            eps = jnp.where(handed, d.epsilon_end, stage.teacher_epsilon)
+        else:
+            eps = dqn.epsilon(d, s.transitions)
+            act = learner.act(s.learner.params.online, obs, k_act, eps)
         nxt = step(s.env_state, act)
         # A non-finite observation or reward ends that episode like a physics fault: it is
         # stored zeroed as a terminal transition and never reaches the buffer as NaN.

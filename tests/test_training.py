@@ -234,6 +234,28 @@ def test_a_saved_policy_teaches_the_first_stage(chain_run, tmp_path):
     assert all(jax.tree.leaves(same))
 
 
+def test_the_learner_takes_over_at_the_handover_at_epsilon_end(chain_run, tmp_path):
+    """After ``handover_steps`` the learner acts at ``dqn.epsilon_end``, not on the schedule,
+    and the metrics report the rate that acted: the teacher's before, the learner's after."""
+    teacher_dir, _ = chain_run
+    base = _cfg()
+    cfg = config.TrainConfig(
+        dqn=dataclasses.replace(base.dqn, learning_rate=1e-12, epsilon_end=0.3),
+        replay=base.replay,
+        loop=dataclasses.replace(base.loop, eval_every=1200),
+        stages=(
+            config.StageConfig(
+                "front", 1200, teacher_epsilon=0.0, init_from_teacher=True, handover_steps=400
+            ),
+        ),
+        teacher=str(teacher_dir),
+    )
+    training.train(cfg, tmp_path / "handed", env=ChainEnv(CHAIN), progress=False)
+    rows = _rows(tmp_path / "handed")  # one row per chunk of 8 robots x 50 steps
+    assert [r["train/epsilon"] for r in rows] == pytest.approx([0.0, 0.3, 0.3])
+    assert rows[0]["train/ended_success"] == rows[0]["train/ended"], "the greedy teacher"
+
+
 @pytest.mark.parametrize("teacher", ["other network", "missing"])
 def test_a_bad_teacher_is_refused_before_the_run_directory_is_touched(chain_run, tmp_path, teacher):
     run_dir = tmp_path / "kept"
