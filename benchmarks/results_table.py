@@ -156,7 +156,7 @@ def interval_line(ev: dict) -> str:
     """The 95 % Wilson intervals of an evaluation's success and fall rates, in percent."""
     cells = []
     for name, key in (("success", "success_rate"), ("falls", "fall_rate")):
-        low, high = wilson_interval(min(max(ev[key], 0.0), 1.0), ev["episodes"])
+        low, high = wilson_interval(ev[key], ev["episodes"])
         cells.append(f"{name} {100 * ev[key]:.1f} % ({100 * low:.1f}–{100 * high:.1f} %)")
     return f"95 % intervals over {ev['episodes']} episodes: " + ", ".join(cells)
 
@@ -203,7 +203,8 @@ def main(argv: list[str] | None = None) -> None:
                 pooled = pool(evals)
             except ValueError as e:
                 raise SystemExit(str(e)) from None
-            print(eval_row(f"pooled ({len(evals)} evaluations)", pooled, robot_mass_kg(robot)))
+            mass = robot_mass_kg(next(iter(robots_seen)))
+            print(eval_row(f"pooled ({len(evals)} evaluations)", pooled, mass))
             print(f"\n{interval_line(pooled)}")
         return
     print(HEADER)
