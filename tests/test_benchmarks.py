@@ -181,6 +181,18 @@ def test_results_table_pools_seeds_with_their_intervals(capsys):
         _script("results_table").main(["--pool", str(seeds[0])])
 
 
+def test_train_windows_counts_the_episodes_around_the_handover(capsys):
+    run = ROOT / "docs" / "data" / "2026-12-18-cpu" / "stopped-session20" / "b6_front"
+    _script("train_windows").main([str(run), "--edges", "0", "200000", "400000"])
+    # docs/results.md, "what the handover does to biped6": the chunk ending at 208,000
+    # (the handover at 200,000 inside it) counts in the second window.
+    assert capsys.readouterr().out.splitlines()[-1] == (
+        "| b6_front | 4,971 / 513 / 5,484 | 433 / 2,185 / 2,631 |"
+    )
+    with pytest.raises(SystemExit, match="at least two increasing"):
+        _script("train_windows").main([str(run), "--edges", "400000", "0"])
+
+
 def test_results_table_adds_earlier_stages_to_the_last_stages_best():
     summary = _script("results_table").training_summary(
         [
