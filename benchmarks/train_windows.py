@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import pathlib
 from collections.abc import Sequence
+
+from bipedrl.plotting import read_metrics
 
 KEYS = ("train/ended_success", "train/ended_fall", "train/ended")
 
@@ -36,16 +37,15 @@ def main(argv: list[str] | None = None) -> None:
     args = p.parse_args(argv)
     if len(args.edges) < 2 or sorted(args.edges) != args.edges:
         raise SystemExit(f"--edges: at least two increasing transition counts, not {args.edges}")
+    try:
+        runs = [(pathlib.Path(run).name, read_metrics(pathlib.Path(run))) for run in args.runs]
+    except FileNotFoundError as e:
+        raise SystemExit(str(e)) from None
     spans = [f"{lo / 1e6:g}–{hi / 1e6:g}M" for lo, hi in itertools.pairwise(args.edges)]
     print("| run | " + " | ".join(spans) + " |\n|---|" + "---|" * len(spans))
-    for run in args.runs:
-        path = pathlib.Path(run) / "metrics.jsonl"
-        try:
-            rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-        except (OSError, json.JSONDecodeError) as e:
-            raise SystemExit(f"{path}: {e}") from None
+    for name, rows in runs:
         cells = [f"{s:,} / {f:,} / {n:,}" for s, f, n in windows(rows, args.edges)]
-        print(f"| {pathlib.Path(run).name} | " + " | ".join(cells) + " |")
+        print(f"| {name} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":
