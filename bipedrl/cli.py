@@ -57,6 +57,18 @@ def _policy_arguments(
         "env.physics (e.g. substeps=10 or torso_contacts=1); unnamed fields take their "
         "defaults, and mjcf is the MJCF's (default: the physics it was trained on)",
     )
+    p.add_argument(
+        "--push-speed",
+        type=float,
+        help="m/s of torso velocity each push adds, in a random horizontal direction, every "
+        "env.push_interval actions (0: no pushes; default: the policy's env.push_speed)",
+    )
+    p.add_argument(
+        "--reset-noise",
+        type=float,
+        help="uniform noise on the standing joint angles at reset, radians (default: the "
+        "policy's env.reset_noise)",
+    )
     p.add_argument("--seed", type=int, default=0, help=f"{seed_help} (default: %(default)s)")
 
 
@@ -264,6 +276,13 @@ def _policy_and_env(args: argparse.Namespace) -> tuple[Policy, BipedEnv]:
     else:  # the policy's own stage: training.stage_env gives it the goals it trained on
         env_cfg = cfg.env
     env_cfg = dataclasses.replace(env_cfg, physics=physics or cfg.env.physics)
+    for flag, field in (("--push-speed", "push_speed"), ("--reset-noise", "reset_noise")):
+        value = getattr(args, field)
+        if value is not None:
+            try:
+                env_cfg = dataclasses.replace(env_cfg, **{field: value})
+            except ValueError as e:
+                raise ValueError(f"{flag}: {e}") from None
     stage = config_lib.StageConfig(task=task, total_steps=1)
     env = training.stage_env(dataclasses.replace(cfg, env=env_cfg), stage)
     if args.goals and env.task.survive:
@@ -338,6 +357,8 @@ def _eval(args: argparse.Namespace) -> int:
         "mirror": pol.mirror,
         "seed": args.seed,
         "physics": dataclasses.asdict(env.cfg.physics),
+        "push_speed": env.cfg.push_speed,
+        "reset_noise": env.cfg.reset_noise,
         **figures,
     }
     figures["episodes"] = int(figures["episodes"])
