@@ -165,6 +165,10 @@ class LoopConfig:
             consults each state's mirror image, and so by which the best parameters are
             chosen; a policy loaded from the run acts by it too (unless its ``policy.json``
             names another). Other than ``off`` it needs a biped environment.
+        eval_confirm: an evaluation that beats the best is run again on fresh episodes (its
+            own PRNG key), and its parameters become the best only if the mean of the two
+            scores beats the best's, which is then that mean: the choice among many noisy
+            evaluations is made on half their variance, and picks less luck.
     """
 
     num_envs: int = 1
@@ -175,6 +179,7 @@ class LoopConfig:
     seed: int = 0
     bootstrap_on_timeout: bool = False
     eval_mirror: str = "off"
+    eval_confirm: bool = False
 
     def __post_init__(self) -> None:
         _validate.number("loop.num_envs", self.num_envs, low=1, integer=True)
@@ -185,6 +190,7 @@ class LoopConfig:
         _validate.number("loop.seed", self.seed, low=0, high=2**32 - 1, integer=True)
         _validate.boolean("loop.bootstrap_on_timeout", self.bootstrap_on_timeout)
         _validate.choice("loop.eval_mirror", self.eval_mirror, Q_RULES)
+        _validate.boolean("loop.eval_confirm", self.eval_confirm)
 
     def chunk_transitions(self) -> int:
         """Transitions per jitted chunk: ``num_envs * chunk_steps``."""

@@ -526,6 +526,44 @@ def train(
     return results
 
 
+CONFIRMED = ("score", "success_rate", "fall_rate")
+"""The figures of a confirming evaluation kept in the log, as ``eval/confirm_<name>``."""
+
+
+def judge(
+    evaluator: Callable[[Any, jax.Array], dict[str, Any]],
+    params: Any,
+    key: jax.Array,
+    best_score: float | None,
+    confirm: bool = False,
+) -> tuple[dict[str, Any], float | None]:
+    """Evaluate ``params`` and decide whether they replace the best (``loop.eval_confirm``).
+
+    Args:
+        evaluator: ``(params, key) -> figures`` (``bipedrl.evaluate.make_evaluator``), whose
+            ``"score"`` is the paper's normalised score, in ``[-1, 1]``.
+        params: the network's parameters.
+        key: the evaluation's PRNG key; a confirming evaluation folds 1 into it.
+        best_score: the best's score so far, ``None`` before the first evaluation.
+        confirm: run an evaluation that beats ``best_score`` again, and judge by the mean.
+
+    Returns:
+        The figures on the host (with ``confirm_score``, ``confirm_success_rate``,
+        ``confirm_fall_rate`` and ``confirmed_score``, the mean, where a second evaluation
+        ran), and the new best score, or ``None`` if ``params`` are not the new best.
+    """
+    ev = distributed.to_host(evaluator(params, np.asarray(key)))
+    score = float(ev["score"])
+    if best_score is not None and score <= best_score:
+        return ev, None
+    if not confirm:
+        return ev, score
+    again = distributed.to_host(evaluator(params, np.asarray(jax.random.fold_in(key, 1))))
+    score = (score + float(again["score"])) / 2.0
+    ev = {**ev, **{f"confirm_{k}": again[k] for k in CONFIRMED}, "confirmed_score": score}
+    return ev, score if best_score is None or score > best_score else None
+
+
 def _train_stage(
     cfg: TrainConfig,
     run_dir: pathlib.Path,
@@ -599,18 +637,23 @@ def _train_stage(
                 if transitions >= next_eval or final:
                     next_eval = (transitions // cfg.loop.eval_every + 1) * cfg.loop.eval_every
                     t_eval = time.perf_counter()
-                    ev_key = np.asarray(jax.random.fold_in(k_eval, evals))
-                    ev = distributed.to_host(evaluator(state.learner.params.online, ev_key))
+                    ev, score = judge(
+                        evaluator,
+                        state.learner.params.online,
+                        jax.random.fold_in(k_eval, evals),
+                        best_score,
+                        confirm=cfg.loop.eval_confirm,
+                    )
                     row["eval/seconds"] = time.perf_counter() - t_eval
                     ev_row = {"eval/" + k: _scalar(v) for k, v in ev.items()}
                     row.update(ev_row)
                     meta.update(ev_row)
-                    if best_score is None or float(ev["score"]) > best_score:
+                    if score is not None:
                         # Bookkeeping inside the block: a signal held back during the save
                         # is raised at its end, and must find the save recorded.
                         with interrupts.deferred():
                             ckpt.save_best(transitions, state.learner.params.online, meta)
-                            best_score = float(ev["score"])
+                            best_score = score
                         row["eval/new_best"] = 1.0
                     evals += 1
                 # Every chunk, so that a crash loses at most the chunk in flight. The log row

@@ -90,6 +90,58 @@ def test_best_is_replaced_only_when_the_score_is_higher(chain_run):
     assert marked == running
 
 
+def _scripted_evaluator(scores):
+    """An evaluator whose score is looked up by its key's bytes; it records the keys seen."""
+    seen = []
+
+    def run(params, key):
+        del params
+        seen.append(np.asarray(key).tobytes())
+        score = scores[seen[-1]]
+        return {"score": score, "success_rate": score, "fall_rate": 1.0 - score}
+
+    return run, seen
+
+
+def test_judge_confirms_a_new_best_on_fresh_episodes_and_keeps_the_mean():
+    key = jax.random.PRNGKey(3)
+    first, again = np.asarray(key).tobytes(), np.asarray(jax.random.fold_in(key, 1)).tobytes()
+    run, seen = _scripted_evaluator({first: 0.5, again: 0.2})
+    # Without confirmation the first figures decide.
+    assert training.judge(run, None, key, 0.4)[1] == 0.5
+    assert training.judge(run, None, key, 0.5)[1] is None, "equal is not better"
+    assert seen == [first, first]
+    # With it, a lucky first look (0.5, then 0.2: mean 0.35 < 0.4) is turned down ...
+    seen.clear()
+    ev, score = training.judge(run, None, key, 0.4, confirm=True)
+    assert score is None and seen == [first, again]
+    assert ev["confirm_score"] == 0.2 and ev["confirm_fall_rate"] == 0.8
+    assert ev["confirmed_score"] == pytest.approx(0.35) and ev["score"] == 0.5
+    # ... a mean above the best is kept, as the mean; the first evaluation always is.
+    assert training.judge(run, None, key, 0.3, confirm=True)[1] == pytest.approx(0.35)
+    assert training.judge(run, None, key, None, confirm=True)[1] == pytest.approx(0.35)
+    # An evaluation that does not beat the best costs no second one.
+    seen.clear()
+    assert training.judge(run, None, key, 0.6, confirm=True) == (
+        {"score": 0.5, "success_rate": 0.5, "fall_rate": 0.5},
+        None,
+    )
+    assert seen == [first]
+
+
+def test_the_loop_confirms_each_new_best_when_told(tmp_path):
+    cfg = _cfg(total=4000)
+    cfg = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, eval_confirm=True))
+    results = training.train(cfg, tmp_path / "run", env=ChainEnv(CHAIN), progress=False)
+    evals = _evals(tmp_path / "run")
+    assert [bool(e.get("eval/new_best")) for e in evals] == [
+        "eval/confirm_score" in e for e in evals
+    ] and evals[0]["eval/new_best"], "a second look exactly where the first beat the best"
+    best = results[0].best
+    # The chain is deterministic: both looks agree, and the best keeps their mean.
+    assert best["eval/confirm_score"] == best["eval/score"] == best["eval/confirmed_score"]
+
+
 def test_evaluations_mirror_only_a_biped():
     learner = dqn.make_learner(_cfg().dqn, 3, 0)
     assert training.eval_q_values(ChainEnv(CHAIN), learner, "off") is learner.q_values
