@@ -56,6 +56,7 @@ def make_evaluator(
 
     Returns metrics (scalars unless noted): ``score``, ``success_rate``, ``fall_rate``,
     ``timeout_rate``, ``mean_steps_to_goal`` (over successful episodes; 0 when none),
+    ``mean_steps_to_fall`` (actions before the fall, over the episodes that fell; 0 when none),
     ``energy_per_episode_j``, ``distance_m`` (mean straight-line travel of the torso, where
     the environment reports it), ``q_mean`` (mean greedy Q of the actions taken),
     ``episodes``, and ``success_by_goal`` ``(G,)``.
@@ -130,6 +131,8 @@ def make_evaluator(
             "fall_rate": jnp.mean(c["fall"]),
             "timeout_rate": jnp.mean(c["timeout"] + c["active"]),
             "mean_steps_to_goal": jnp.sum(c["steps"] * success) / jnp.maximum(wins, 1.0),
+            "mean_steps_to_fall": jnp.sum(c["steps"] * c["fall"])
+            / jnp.maximum(jnp.sum(c["fall"]), 1.0),
             "energy_per_episode_j": jnp.mean(c["energy"]),
             "distance_m": jnp.mean(jnp.linalg.norm(c["end_xy"] - start, axis=-1)),
             "q_mean": jnp.sum(c["q_sum"]) / jnp.maximum(jnp.sum(c["steps"]), 1.0),

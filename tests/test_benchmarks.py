@@ -217,6 +217,8 @@ def test_hold_baseline_stands_until_a_push_topples_it(tmp_path):
     )
     (row,) = rows
     assert row["fall_rate"] == 1.0 and row["success_rate"] == 0.0
+    # The first push comes with the 50th action; the pose topples within a few seconds of it.
+    assert 50 <= row["mean_steps_to_fall"] <= 80
     # (Unpushed, the held pose stands for 500 actions: tests/test_robots.py.)
     assert json.loads(out.read_text())["rows"][0]["push_speed"] == 0.6
 
