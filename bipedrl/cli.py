@@ -256,7 +256,7 @@ def _train(args: argparse.Namespace) -> int:
 
 def _policy_and_env(args: argparse.Namespace) -> tuple[Policy, BipedEnv]:
     """The policy named on the command line and its environment (``--task``, ``--goals``,
-    ``--physics``)."""
+    ``--physics``, ``--push-speed``, ``--reset-noise``)."""
     from bipedrl import policy, training
     from bipedrl.env_config import parse_physics
 
