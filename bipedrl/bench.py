@@ -34,6 +34,7 @@ from mujoco import rollout
 
 from bipedrl import robots
 from bipedrl._mjx import mjx
+from bipedrl.batching import vmap_envs
 from bipedrl.env import make_env
 from bipedrl.env_config import PhysicsOptions, parse_physics
 
@@ -106,7 +107,7 @@ def bench_mjx(
     spec = env.spec
     mx = mjx.put_model(spec.model)
     keys = jax.random.split(jax.random.PRNGKey(0), n)
-    state = jax.jit(jax.vmap(env.reset))(keys)
+    state = jax.jit(vmap_envs(env.reset))(keys)
 
     @jax.jit
     def physics_only(data, key):
@@ -116,7 +117,7 @@ def bench_mjx(
             )
             d = d.replace(ctrl=ctrl)
             d = jax.lax.scan(
-                lambda x, _: (jax.vmap(mjx.step, (None, 0))(mx, x), None),
+                lambda x, _: (vmap_envs(lambda one: mjx.step(mx, one))(x), None),
                 d,
                 None,
                 length=spec.substeps,
@@ -130,8 +131,8 @@ def bench_mjx(
         def one(s, k):
             k_a, k_r = jax.random.split(k)
             a = jax.random.randint(k_a, (n,), 0, env.num_actions)
-            nxt = jax.vmap(env.step)(s, a)
-            fresh = jax.vmap(env.reset)(jax.random.split(k_r, n))
+            nxt = vmap_envs(env.step)(s, a)
+            fresh = vmap_envs(env.reset)(jax.random.split(k_r, n))
             done = nxt.done > 0
             pick = lambda x, y: jnp.where(done.reshape((-1,) + (1,) * (x.ndim - 1)), x, y)  # noqa: E731
             return jax.tree.map(pick, fresh, nxt), None

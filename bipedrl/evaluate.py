@@ -14,6 +14,7 @@ import jax.numpy as jnp
 from brax.envs.base import Env
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from bipedrl.batching import vmap_envs
 from bipedrl.distributed import AXIS
 from bipedrl.dqn import Params
 
@@ -65,11 +66,11 @@ def make_evaluator(
     n = goals * episodes_per_goal
     goal_index = jnp.repeat(jnp.arange(goals, dtype=jnp.int32), episodes_per_goal)
     horizon = int(env.episode_length)
-    step = jax.vmap(env.step)
+    step = vmap_envs(env.step)
     if hasattr(env, "reset_with_goal"):
-        reset = jax.vmap(env.reset_with_goal)
+        reset = vmap_envs(env.reset_with_goal)
     else:
-        reset = jax.vmap(lambda k, _: env.reset(k))
+        reset = vmap_envs(lambda k, _: env.reset(k))
     zeros = jnp.zeros((n,), jnp.float32)
     split = mesh is not None and n % mesh.size == 0
 
