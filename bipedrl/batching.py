@@ -4,10 +4,13 @@ jaxlib 0.10's CPU LAPACK kernels (the batched Cholesky factorisations inside MJX
 reset) split a large batch into tasks on XLA's intra-op thread pool and wait for them from a
 thread of that same pool. When as many factorisations run at once as the pool has threads
 (two on a 2-core machine), every thread waits and none runs the tasks: the computation hangs
-with the CPU idle. On this project's 2-core machine a batch of 608 biped4 or 384 biped6
-environments hung within 20 steps; 600 and 256 did not. Below that size the kernel does not
-split the batch, so running the environments in chunks of :data:`CPU_CHUNK` avoids the hang.
-Other backends (GPU, TPU) get the plain ``jax.vmap``.
+with the CPU idle. On this project's 2-core machine a batch of ``n`` environments whose
+models have ``nv`` degrees of freedom was split, and could hang, once ``n * nv**3`` passed
+:data:`SPLIT_COST`: 600 biped4 environments (``nv`` = 10) ran, 608 hung within 20 steps; 347
+and 256 biped6 (``nv`` = 12) ran, 384 hung. Running the environments in chunks below that
+size avoids the hang, and batches that were never split run exactly as before (a smaller
+chunk can round differently and, over an episode, flip a few outcomes). Other backends (GPU,
+TPU) get the plain ``jax.vmap``.
 """
 
 from __future__ import annotations
@@ -18,8 +21,19 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-#: Most environments one batched call handles at once on the CPU (safe for both robots).
+#: ``n * nv**3`` above which jaxlib 0.10 splits a batch of ``n`` factorisations of
+#: ``nv x nv`` matrices over its thread pool (measured; see the module's docstring).
+SPLIT_COST = 600_000
+#: Most rows per chunk on the CPU for functions of no known model (:func:`cpu_limit`).
 CPU_CHUNK = 256
+
+
+def cpu_limit(env: Any) -> int:
+    """Most environments of ``env`` one batched call runs at once on the CPU: the largest
+    batch jaxlib 0.10 does not split, from the model's degrees of freedom
+    (``env.spec.model.nv``), else :data:`CPU_CHUNK`. 600 for biped4, 347 for biped6."""
+    nv = getattr(getattr(getattr(env, "spec", None), "model", None), "nv", None)
+    return CPU_CHUNK if not nv else max(1, SPLIT_COST // int(nv) ** 3)
 
 
 def chunk_layout(n: int, limit: int) -> tuple[int, int]:
@@ -34,10 +48,11 @@ def chunk_layout(n: int, limit: int) -> tuple[int, int]:
 def vmap_envs(fn: Callable[..., Any], limit: int | None = None) -> Callable[..., Any]:
     """``jax.vmap(fn)`` over the leading axis of every argument, run in chunks on the CPU.
 
-    On the CPU backend, more than ``limit`` (default :data:`CPU_CHUNK`) rows go through
-    ``jax.vmap(fn)`` one chunk at a time inside a ``lax.scan``; the rows are split evenly and
-    the last chunk is padded with copies of the last row, whose results are dropped. Each
-    row's result does not depend on the others, so the output is the plain ``vmap``'s.
+    On the CPU backend, more than ``limit`` (default :data:`CPU_CHUNK`; an environment's is
+    :func:`cpu_limit`) rows go through ``jax.vmap(fn)`` one chunk at a time inside a
+    ``lax.scan``; the rows are split evenly and the last chunk is padded with copies of the
+    last row, whose results are dropped. Each row's result does not depend on the others, so
+    the output is the plain ``vmap``'s up to floating-point rounding.
 
     Args:
         fn: a function of one environment's arguments (pytrees of arrays).

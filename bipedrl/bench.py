@@ -34,7 +34,7 @@ from mujoco import rollout
 
 from bipedrl import robots
 from bipedrl._mjx import mjx
-from bipedrl.batching import vmap_envs
+from bipedrl.batching import cpu_limit, vmap_envs
 from bipedrl.env import make_env
 from bipedrl.env_config import PhysicsOptions, parse_physics
 
@@ -105,9 +105,10 @@ def bench_mjx(
     """
     env = make_env(robot, "front", physics=physics or PhysicsOptions(), observation=observation)
     spec = env.spec
+    limit = cpu_limit(env)
     mx = mjx.put_model(spec.model)
     keys = jax.random.split(jax.random.PRNGKey(0), n)
-    state = jax.jit(vmap_envs(env.reset))(keys)
+    state = jax.jit(vmap_envs(env.reset, limit))(keys)
 
     @jax.jit
     def physics_only(data, key):
@@ -117,7 +118,7 @@ def bench_mjx(
             )
             d = d.replace(ctrl=ctrl)
             d = jax.lax.scan(
-                lambda x, _: (vmap_envs(lambda one: mjx.step(mx, one))(x), None),
+                lambda x, _: (vmap_envs(lambda one: mjx.step(mx, one), limit)(x), None),
                 d,
                 None,
                 length=spec.substeps,
@@ -131,8 +132,8 @@ def bench_mjx(
         def one(s, k):
             k_a, k_r = jax.random.split(k)
             a = jax.random.randint(k_a, (n,), 0, env.num_actions)
-            nxt = vmap_envs(env.step)(s, a)
-            fresh = vmap_envs(env.reset)(jax.random.split(k_r, n))
+            nxt = vmap_envs(env.step, limit)(s, a)
+            fresh = vmap_envs(env.reset, limit)(jax.random.split(k_r, n))
             done = nxt.done > 0
             pick = lambda x, y: jnp.where(done.reshape((-1,) + (1,) * (x.ndim - 1)), x, y)  # noqa: E731
             return jax.tree.map(pick, fresh, nxt), None

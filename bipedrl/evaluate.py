@@ -14,7 +14,7 @@ import jax.numpy as jnp
 from brax.envs.base import Env
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from bipedrl.batching import vmap_envs
+from bipedrl.batching import cpu_limit, vmap_envs
 from bipedrl.distributed import AXIS
 from bipedrl.dqn import Params
 
@@ -66,11 +66,12 @@ def make_evaluator(
     n = goals * episodes_per_goal
     goal_index = jnp.repeat(jnp.arange(goals, dtype=jnp.int32), episodes_per_goal)
     horizon = int(env.episode_length)
-    step = vmap_envs(env.step)
+    limit = cpu_limit(env)
+    step = vmap_envs(env.step, limit)
     if hasattr(env, "reset_with_goal"):
-        reset = vmap_envs(env.reset_with_goal)
+        reset = vmap_envs(env.reset_with_goal, limit)
     else:
-        reset = vmap_envs(lambda k, _: env.reset(k))
+        reset = vmap_envs(lambda k, _: env.reset(k), limit)
     zeros = jnp.zeros((n,), jnp.float32)
     split = mesh is not None and n % mesh.size == 0
 

@@ -31,7 +31,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from bipedrl import checkpoint, distributed, dqn, encoding, evaluate, replay, symmetry
 from bipedrl import config as config_lib
-from bipedrl.batching import vmap_envs
+from bipedrl.batching import cpu_limit, vmap_envs
 from bipedrl.config import StageConfig, TrainConfig
 from bipedrl.env import make_env
 from bipedrl.policy import load_policy, resolve, write_env_spec
@@ -225,8 +225,8 @@ def make_chunk(
     d = cfg.dqn
     local_batch = d.batch_size // devices
     starts = learning_starts(cfg)
-    reset = vmap_envs(env.reset)
-    step = vmap_envs(env.step)
+    reset = vmap_envs(env.reset, cpu_limit(env))
+    step = vmap_envs(env.step, cpu_limit(env))
     traces = [0]
 
     mirror = _mirror_of(env) if d.mirror else None
@@ -365,7 +365,7 @@ def init_state(
 
     def build(key: jax.Array) -> TrainState:
         k_env, k_net, k_run = jax.random.split(key, 3)
-        env_state = vmap_envs(env.reset)(jax.random.split(k_env, n))
+        env_state = vmap_envs(env.reset, cpu_limit(env))(jax.random.split(k_env, n))
         obs1 = pack(jax.tree.map(lambda x: x[0], env_state.obs))
         example = replay.Transition(
             obs=obs1,

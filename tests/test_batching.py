@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import bipedrl
 from bipedrl import batching
 
 
@@ -53,6 +54,18 @@ def test_chunk_layout(n: int, limit: int, want: tuple[int, int]) -> None:
     assert size <= limit and chunks * size >= n > (chunks - 1) * size
 
 
+@pytest.mark.parametrize(("robot", "want"), [("biped4", 600), ("biped6", 347)])
+def test_cpu_limit_is_the_largest_batch_jaxlib_does_not_split(robot: str, want: int) -> None:
+    """600 biped4 and 347 biped6 environments ran on 2 cores; 608 and 384 hung."""
+    env = bipedrl.make_env(robot, "front")
+    assert batching.cpu_limit(env) == want
+    assert want * env.spec.model.nv**3 <= batching.SPLIT_COST < (want + 1) * env.spec.model.nv**3
+
+
+def test_cpu_limit_of_an_env_without_a_model() -> None:
+    assert batching.cpu_limit(object()) == batching.CPU_CHUNK
+
+
 def test_chunk_layout_refuses_empty() -> None:
     with pytest.raises(ValueError, match="n=0"):
         batching.chunk_layout(0, 4)
@@ -65,14 +78,14 @@ def test_large_cpu_batch_does_not_hang() -> None:
         """
         import jax, jax.numpy as jnp
         import bipedrl
-        from bipedrl.batching import vmap_envs
+        from bipedrl.batching import cpu_limit, vmap_envs
         env = bipedrl.make_env("biped4", "front")
         n = 1024
-        step = vmap_envs(env.step)
+        step = vmap_envs(env.step, cpu_limit(env))
 
         @jax.jit
         def run(key):
-            s = vmap_envs(env.reset)(jax.random.split(key, n))
+            s = vmap_envs(env.reset, cpu_limit(env))(jax.random.split(key, n))
             a = jnp.zeros((n,), jnp.int32)
             s = jax.lax.fori_loop(0, 20, lambda i, s: step(s, a), s)
             return s.obs.shape[0], jnp.isfinite(s.reward).all()
