@@ -7,10 +7,10 @@ thread of that same pool. When as many factorisations run at once as the pool ha
 with the CPU idle. On this project's 2-core machine a batch of ``n`` environments whose
 models have ``nv`` degrees of freedom was split, and could hang, once ``n * nv**3`` passed
 :data:`SPLIT_COST`: 600 biped4 environments (``nv`` = 10) ran, 608 hung within 20 steps; 347
-and 256 biped6 (``nv`` = 12) ran, 384 hung. Running the environments in chunks below that
-size avoids the hang, and batches that were never split run exactly as before (a smaller
-chunk can round differently and, over an episode, flip a few outcomes). Other backends (GPU,
-TPU) get the plain ``jax.vmap``.
+and 256 biped6 (``nv`` = 12) ran, 384 hung (``benchmarks/cpu_batch_hang.py``). Running the
+environments in chunks below that size avoids the hang, and batches that were never split
+run exactly as before (a smaller chunk can round differently and, over an episode, flip a
+few outcomes). Other backends (GPU, TPU) get the plain ``jax.vmap``.
 """
 
 from __future__ import annotations
@@ -69,10 +69,10 @@ def vmap_envs(fn: Callable[..., Any], limit: int | None = None) -> Callable[...,
         if n <= cap or jax.default_backend() != "cpu":
             return batched(*args)
         chunks, size = chunk_layout(n, cap)
-        rows = jnp.minimum(jnp.arange(chunks * size), n - 1)
+        pad = chunks * size > n
 
         def split(x: jax.Array) -> jax.Array:
-            x = x if chunks * size == n else x[rows]
+            x = x[jnp.minimum(jnp.arange(chunks * size), n - 1)] if pad else x
             return x.reshape((chunks, size, *x.shape[1:]))
 
         out = jax.lax.map(lambda a: batched(*a), jax.tree.map(split, args))

@@ -225,8 +225,9 @@ def make_chunk(
     d = cfg.dqn
     local_batch = d.batch_size // devices
     starts = learning_starts(cfg)
-    reset = vmap_envs(env.reset, cpu_limit(env))
-    step = vmap_envs(env.step, cpu_limit(env))
+    limit = cpu_limit(env)
+    reset = vmap_envs(env.reset, limit)
+    step = vmap_envs(env.step, limit)
     traces = [0]
 
     mirror = _mirror_of(env) if d.mirror else None

@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-import textwrap
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -69,32 +65,3 @@ def test_cpu_limit_of_an_env_without_a_model() -> None:
 def test_chunk_layout_refuses_empty() -> None:
     with pytest.raises(ValueError, match="n=0"):
         batching.chunk_layout(0, 4)
-
-
-def test_large_cpu_batch_does_not_hang() -> None:
-    """1,024 biped4 environments for 20 actions on the CPU: with jaxlib 0.10's batched LAPACK
-    kernels a plain ``vmap`` of this size hangs on a 2-core machine (``bipedrl.batching``)."""
-    code = textwrap.dedent(
-        """
-        import jax, jax.numpy as jnp
-        import bipedrl
-        from bipedrl.batching import cpu_limit, vmap_envs
-        env = bipedrl.make_env("biped4", "front")
-        n = 1024
-        step = vmap_envs(env.step, cpu_limit(env))
-
-        @jax.jit
-        def run(key):
-            s = vmap_envs(env.reset, cpu_limit(env))(jax.random.split(key, n))
-            a = jnp.zeros((n,), jnp.int32)
-            s = jax.lax.fori_loop(0, 20, lambda i, s: step(s, a), s)
-            return s.obs.shape[0], jnp.isfinite(s.reward).all()
-
-        rows, finite = run(jax.random.PRNGKey(0))
-        assert int(rows) == n and bool(finite)
-        print("ok")
-        """
-    )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=240)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    assert proc.stdout.strip().endswith("ok")

@@ -240,3 +240,16 @@ def test_replay_write_quick_times_every_stored_dtype(tmp_path):
     rows = json.loads(out.read_text())["dtypes"]
     assert [r["dtype"] for r in rows] == ["float32", "float16", "bfloat16"]
     assert all(r["write_s"] > 0 and r["read_s"] > 0 for r in rows)
+
+
+def test_large_cpu_batch_does_not_hang():
+    """1,024 biped4 environments for 20 actions on the CPU through ``bipedrl.batching``: with
+    jaxlib 0.10's batched LAPACK kernels a plain ``vmap`` of this size hangs on a 2-core
+    machine (the same probe without ``chunked``)."""
+    row = _script("cpu_batch_hang").probe("biped4", 1024, 20, chunked=True, timeout=240)
+    assert row["result"] == "ran", row["result"]
+
+
+def test_hang_probe_refuses_bad_sizes():
+    with pytest.raises(SystemExit):
+        _script("cpu_batch_hang").main(["--envs", "0"])
