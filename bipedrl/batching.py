@@ -32,8 +32,11 @@ def cpu_limit(env: Any) -> int:
     """Most environments of ``env`` one batched call runs at once on the CPU: the largest
     batch jaxlib 0.10 does not split, from the model's degrees of freedom
     (``env.spec.model.nv``), else :data:`CPU_CHUNK`. 600 for biped4, 347 for biped6."""
-    nv = getattr(getattr(getattr(env, "spec", None), "model", None), "nv", None)
-    return CPU_CHUNK if not nv else max(1, SPLIT_COST // int(nv) ** 3)
+    try:
+        nv = int(env.spec.model.nv)
+    except AttributeError:
+        return CPU_CHUNK
+    return max(1, SPLIT_COST // nv**3) if nv else CPU_CHUNK
 
 
 def chunk_layout(n: int, limit: int) -> tuple[int, int]:
@@ -45,18 +48,18 @@ def chunk_layout(n: int, limit: int) -> tuple[int, int]:
     return chunks, -(-n // chunks)
 
 
-def vmap_envs(fn: Callable[..., Any], limit: int | None = None) -> Callable[..., Any]:
+def vmap_envs(fn: Callable[..., Any], limit: int) -> Callable[..., Any]:
     """``jax.vmap(fn)`` over the leading axis of every argument, run in chunks on the CPU.
 
-    On the CPU backend, more than ``limit`` (default :data:`CPU_CHUNK`; an environment's is
-    :func:`cpu_limit`) rows go through ``jax.vmap(fn)`` one chunk at a time inside a
-    ``lax.scan``; the rows are split evenly and the last chunk is padded with copies of the
-    last row, whose results are dropped. Each row's result does not depend on the others, so
+    On the CPU backend, more than ``limit`` (an environment's is :func:`cpu_limit`) rows go
+    through ``jax.vmap(fn)`` one chunk at a time inside a ``lax.scan``; the rows are split
+    evenly and the last chunk is padded with copies of the last row, whose results are
+    dropped. Each row's result does not depend on the others, so
     the output is the plain ``vmap``'s up to floating-point rounding.
 
     Args:
         fn: a function of one environment's arguments (pytrees of arrays).
-        limit: most rows per chunk on the CPU.
+        limit: most rows per chunk on the CPU, >= 1.
 
     Returns:
         ``batched(*args) -> outputs`` with the leading axis ``N`` of ``args`` on every output.
@@ -64,11 +67,10 @@ def vmap_envs(fn: Callable[..., Any], limit: int | None = None) -> Callable[...,
     batched = jax.vmap(fn)
 
     def run(*args: Any) -> Any:
-        cap = CPU_CHUNK if limit is None else limit
         n = jax.tree.leaves(args)[0].shape[0]
-        if n <= cap or jax.default_backend() != "cpu":
+        if n <= limit or jax.default_backend() != "cpu":
             return batched(*args)
-        chunks, size = chunk_layout(n, cap)
+        chunks, size = chunk_layout(n, limit)
         pad = chunks * size > n
 
         def split(x: jax.Array) -> jax.Array:
