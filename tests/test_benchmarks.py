@@ -181,6 +181,22 @@ def test_results_table_pools_seeds_with_their_intervals(capsys):
         _script("results_table").main(["--pool", str(seeds[0])])
 
 
+def test_every_committed_evaluation_can_be_tabulated_on_a_clean_checkout():
+    """`results_table.py --evals` needs each evaluation's robot (its mass gives the cost of
+    transport): an evaluation under docs/data names it, or names a policy inside the
+    repository (a shipped name or a docs/data folder) whose config does, and never only a
+    run directory of the machine that made it."""
+    unreadable = []
+    for path in sorted((ROOT / "docs" / "data").rglob("*.json")):
+        ev = json.loads(path.read_text())
+        if not isinstance(ev, dict) or "success_rate" not in ev or "robot" in ev:
+            continue
+        policy = ev["policy"]
+        if not ((ROOT / "bipedrl" / "policies" / policy).is_dir() or (ROOT / policy).is_dir()):
+            unreadable.append(f"{path.relative_to(ROOT)}: {policy}")
+    assert not unreadable, unreadable
+
+
 def test_train_windows_counts_the_episodes_around_the_handover(capsys):
     run = ROOT / "docs" / "data" / "2026-12-18-cpu" / "stopped-session20" / "b6_front"
     _script("train_windows").main([str(run), "--edges", "0", "200000", "400000"])
