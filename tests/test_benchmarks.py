@@ -10,6 +10,8 @@ import pathlib
 import pytest
 
 from bipedrl import bench
+from bipedrl.checkpoint import CheckpointError
+from bipedrl.policy import resolve
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -181,19 +183,24 @@ def test_results_table_pools_seeds_with_their_intervals(capsys):
         _script("results_table").main(["--pool", str(seeds[0])])
 
 
-def test_every_committed_evaluation_can_be_tabulated_on_a_clean_checkout():
+def test_every_committed_evaluation_can_be_tabulated_on_a_clean_checkout(monkeypatch):
     """`results_table.py --evals` needs each evaluation's robot (its mass gives the cost of
-    transport): an evaluation under docs/data names it, or names a policy inside the
-    repository (a shipped name or a docs/data folder) whose config does, and never only a
-    run directory of the machine that made it."""
+    transport): an evaluation under docs/data names it, or names a policy that
+    `bipedrl.policy.resolve` finds inside the repository (a shipped name, or a docs/data
+    folder from the root, where docs/results.md's commands run), and never only a run
+    directory of the machine that made it."""
+    monkeypatch.chdir(ROOT)
     unreadable = []
     for path in sorted((ROOT / "docs" / "data").rglob("*.json")):
         ev = json.loads(path.read_text())
         if not isinstance(ev, dict) or "success_rate" not in ev or "robot" in ev:
             continue
-        policy = ev["policy"]
-        if not ((ROOT / "bipedrl" / "policies" / policy).is_dir() or (ROOT / policy).is_dir()):
-            unreadable.append(f"{path.relative_to(ROOT)}: {policy}")
+        try:
+            inside = ROOT in resolve(ev.get("policy", "")).resolve().parents
+        except CheckpointError:
+            inside = False
+        if not inside:
+            unreadable.append(f"{path.relative_to(ROOT)}: {ev.get('policy')}")
     assert not unreadable, unreadable
 
 
