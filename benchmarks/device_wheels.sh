@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# The wheels a device call carries (`.whl`, named in its `carry`), small enough that the working
+# tree with docs/img and docs/data stays under the 64 MiB a call takes:
+#   1. ../shared/device/fetch-wheels.sh, pinned to this virtual environment's versions (so run
+#      it with the project's venv active: without it the fallback pins mujoco 4.0.1);
+#   2. mujoco_core removed: that script adds it for mujoco 4, and with mujoco 3.17 it would
+#      install over the mujoco package;
+#   3. mujoco's wheel (27 MB) rewritten without the interactive viewer's extension modules
+#      (mujoco/experimental, _simulate, _render_filament; about 18 MB), which neither training,
+#      evaluation, the benchmarks nor `mujoco.rollout` import.
+#
+#   bash benchmarks/device_wheels.sh        # from the project root
+set -euo pipefail
+[[ -n ${VIRTUAL_ENV:-} ]] || { echo "activate the project's virtual environment first"; exit 1; }
+bash ../shared/device/fetch-wheels.sh
+rm -f .whl/mujoco_core-*.whl
+python3 - <<'EOF'
+import pathlib
+import zipfile
+
+DROP = ("mujoco/experimental/", "mujoco/_simulate.", "mujoco/_render_filament.")
+(wheel,) = pathlib.Path(".whl").glob("mujoco-[0-9]*.whl")
+slim = wheel.with_suffix(".slim")
+with zipfile.ZipFile(wheel) as src, zipfile.ZipFile(slim, "w", zipfile.ZIP_DEFLATED) as dst:
+    kept = [i for i in src.infolist() if not i.filename.startswith(DROP)]
+    names = {i.filename for i in kept}
+    for info in kept:
+        data = src.read(info)
+        if info.filename.endswith(".dist-info/RECORD"):
+            rows = data.decode().splitlines()
+            data = "".join(f"{r}\n" for r in rows if r.split(",")[0] in names).encode()
+        dst.writestr(info, data)
+before, after = wheel.stat().st_size, slim.stat().st_size
+slim.replace(wheel)
+print(f"{wheel.name}: {before / 2**20:.1f} -> {after / 2**20:.1f} MiB")
+EOF
+du -sh .whl
