@@ -240,7 +240,14 @@ def run(args: argparse.Namespace) -> dict:
                     )
                 )
                 env_only.append(
-                    bench_mjx(robot, n, args.actions, repeats=2, observation=args.observation)
+                    bench_mjx(
+                        robot,
+                        n,
+                        args.actions,
+                        repeats=2,
+                        observation=args.observation,
+                        physics_only=False,
+                    )
                 )
             except Exception as e:  # out of device memory at the largest counts
                 print(f"{robot} n={n}: {type(e).__name__}: {str(e)[:200]}")

@@ -84,6 +84,7 @@ def bench_mjx(
     physics: PhysicsOptions | None = None,
     full_env: bool = True,
     observation: str = "binary",
+    physics_only: bool = True,
 ) -> dict:
     """Physics-only and full-environment control steps per second at ``n`` environments.
 
@@ -94,15 +95,21 @@ def bench_mjx(
         repeats: timed runs; the best is reported.
         physics: substeps and solver iterations (:class:`PhysicsOptions`); ``None`` keeps
             the MJCF's.
-        full_env: also time ``BipedEnv.step`` with the auto-reset (a second compile).
+        full_env: time ``BipedEnv.step`` with the auto-reset (a compile of its own).
         observation: ``EnvConfig.observation`` of the full environment, ``binary`` or ``rich``.
+        physics_only: time ``mjx.step`` under random targets (a compile of its own).
 
     Returns:
         A row: ``robot``, ``num_envs``, ``substeps``, ``timestep_s``, ``iterations``,
-        ``ls_iterations``, ``physics_compile_s``, ``physics_control_steps_per_s``,
-        ``physics_steps_per_s`` and, with ``full_env``, ``env_compile_s`` and
-        ``env_control_steps_per_s``.
+        ``ls_iterations``; with ``physics_only``, ``physics_compile_s``,
+        ``physics_control_steps_per_s`` and ``physics_steps_per_s``; with ``full_env``,
+        ``env_compile_s`` and ``env_control_steps_per_s``.
+
+    Raises:
+        ValueError: neither ``physics_only`` nor ``full_env``.
     """
+    if not (physics_only or full_env):
+        raise ValueError("bench_mjx: physics_only and full_env are both off; nothing to time")
     env = make_env(robot, "front", physics=physics or PhysicsOptions(), observation=observation)
     spec = env.spec
     limit = cpu_limit(env)
@@ -111,7 +118,7 @@ def bench_mjx(
     state = jax.jit(vmap_envs(env.reset, limit))(keys)
 
     @jax.jit
-    def physics_only(data, key):
+    def step_physics(data, key):
         def one_action(d, k):
             ctrl = jax.random.uniform(
                 k, (n, spec.motors), minval=spec.ctrl_low, maxval=spec.ctrl_high
@@ -141,7 +148,6 @@ def bench_mjx(
         return jax.lax.scan(one, s, jax.random.split(key, actions))[0]
 
     key = jax.random.PRNGKey(1)
-    c_phys, t_phys = _timed(physics_only, state.pipeline_state, key, repeats=repeats)
     opt = spec.model.opt
     row = {
         "robot": robot,
@@ -150,10 +156,12 @@ def bench_mjx(
         "timestep_s": float(opt.timestep),
         "iterations": int(opt.iterations),
         "ls_iterations": int(opt.ls_iterations),
-        "physics_compile_s": c_phys,
-        "physics_control_steps_per_s": n * actions / t_phys,
-        "physics_steps_per_s": n * actions * spec.substeps / t_phys,
     }
+    if physics_only:
+        c_phys, t_phys = _timed(step_physics, state.pipeline_state, key, repeats=repeats)
+        row["physics_compile_s"] = c_phys
+        row["physics_control_steps_per_s"] = n * actions / t_phys
+        row["physics_steps_per_s"] = n * actions * spec.substeps / t_phys
     if full_env:
         c_full, t_full = _timed(full, state, key, repeats=repeats)
         row["env_compile_s"] = c_full

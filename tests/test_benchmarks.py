@@ -11,6 +11,7 @@ import pytest
 
 from bipedrl import bench
 from bipedrl.checkpoint import CheckpointError
+from bipedrl.env_config import parse_physics
 from bipedrl.policy import resolve
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -23,9 +24,20 @@ def _script(name: str):
     return module
 
 
-def test_train_throughput_quick_measures_the_loop_and_the_host_baseline(tmp_path):
+def test_train_throughput_quick_measures_the_loop_and_the_host_baseline(tmp_path, monkeypatch):
     out = tmp_path / "train.json"
-    _script("train_throughput").main(["--quick", "--robots", "biped4", "--out", str(out)])
+    module = _script("train_throughput")
+    env_rows = []
+
+    def env_only(*args, **kwargs):
+        env_rows.append(bench.bench_mjx(*args, **kwargs))
+        return env_rows[-1]
+
+    monkeypatch.setattr(module, "bench_mjx", env_only)
+    module.main(["--quick", "--robots", "biped4", "--out", str(out)])
+    # The environment alone is timed without the physics-only rollout (a compile saved).
+    (env_row,) = env_rows
+    assert env_row["env_compile_s"] > 0 and "physics_compile_s" not in env_row
     result = json.loads(out.read_text())
     (row,) = result["train"]
     (host,) = result["host_dqn"]
@@ -95,12 +107,28 @@ def test_env_benchmark_keeps_the_baselines_and_finished_rows_when_cut_short(tmp_
     assert kept["mjx"] == [{"robot": "biped4", "num_envs": 4}]
 
 
-def test_physics_settings_quick_measures_each_variant_against_the_reference(tmp_path):
+def test_bench_mjx_refuses_to_time_nothing():
+    with pytest.raises(ValueError, match="physics_only and full_env are both off"):
+        bench.bench_mjx("biped4", 4, 1, 1, full_env=False, physics_only=False)
+
+
+def test_physics_settings_quick_measures_each_variant_against_the_reference(tmp_path, monkeypatch):
     out = tmp_path / "physics.json"
     coarse = "substeps=2,iterations=1,ls_iterations=2"
-    _script("physics_settings").main(
-        ["--quick", "--robots", "biped4", "--variants", coarse, "mjcf", "--out", str(out)]
-    )
+    module = _script("physics_settings")
+    # The random-target timing is bench.bench_mjx (its physics overrides are tested through
+    # `bipedrl bench --physics`); here, that each variant passes its own physics and keeps
+    # the figures, without two more compiles.
+    calls = []
+
+    def fake_bench_mjx(robot, n, actions, repeats, physics, full_env):
+        calls.append((robot, n, actions, repeats, physics, full_env))
+        return {"physics_compile_s": 1.0 + len(calls), "physics_control_steps_per_s": 7.0}
+
+    monkeypatch.setattr(module, "bench_mjx", fake_bench_mjx)
+    module.main(["--quick", "--robots", "biped4", "--variants", coarse, "mjcf", "--out", str(out)])
+    variants = [parse_physics("mjcf"), parse_physics(coarse)]
+    assert calls == [("biped4", 4, 2, 1, v, False) for v in variants]
     result = json.loads(out.read_text())
     assert result["quick"] is True and result["references"] == {"biped4": "mjcf"}
     ref, row = result["rows"]
@@ -115,9 +143,10 @@ def test_physics_settings_quick_measures_each_variant_against_the_reference(tmp_
         assert r["gait_control_steps_per_s"] > 0 and r["gait_compile_s"] > 0
         steps = r["gait_control_steps_per_s"] * r["substeps"]
         assert r["gait_physics_steps_per_s"] == pytest.approx(steps)
-        assert r["random_control_steps_per_s"] > 0 and r["random_compile_s"] > 0
+        assert r["random_control_steps_per_s"] == 7.0
         assert 0.0 <= r["frac_nonfinite"] <= r["frac_fallen"] <= 1.0
         assert abs(r["forward_m_mean"]) < 0.2, "5 actions move the torso centimetres"
+    assert (ref["random_compile_s"], row["random_compile_s"]) == (2.0, 3.0)
     assert ref["is_reference"] and not row["is_reference"]
     assert ref["forward_dev_m"] == 0.0 and ref["end_xy_dev_m_mean"] == 0.0
     assert row["forward_dev_m"] == row["forward_m_mean"] - ref["forward_m_mean"]
