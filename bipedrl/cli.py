@@ -355,6 +355,7 @@ def _eval(args: argparse.Namespace) -> int:
         "task": env.cfg.task,
         "goals": goals,
         "mirror": pol.mirror,
+        "networks": pol.networks,
         "seed": args.seed,
         "physics": dataclasses.asdict(env.cfg.physics),
         "push_speed": env.cfg.push_speed,

@@ -249,7 +249,9 @@ class TrainConfig:
             greedy policy teaches the first stage as the stage before it would teach a later
             one: a generation that starts from a saved one. It must have this run's robot,
             observation and network (``dqn.hidden``, ``dqn.head``, ``dqn.layer_norm``); it is
-            loaded when the first stage starts. ``""``: the first stage has no teacher.
+            loaded when the first stage starts; of an ensemble policy, the folder's own network
+            teaches (:func:`bipedrl.policy.load_policy` with ``ensemble=False``). ``""``: the
+            first stage has no teacher.
     """
 
     env: EnvConfig = dataclasses.field(default_factory=EnvConfig)

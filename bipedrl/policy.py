@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import operator
 import pathlib
 import shutil
+from collections.abc import Sequence
 from typing import Any
 
 import jax
@@ -19,8 +21,28 @@ POLICIES_DIR = pathlib.Path(__file__).parent / "policies"
 
 #: Optional file of a run directory or policy folder: ``{"mirror": RULE}``, the rule of
 #: :data:`bipedrl.config.Q_RULES` the policy acts by when loaded (absent: the run's
-#: ``loop.eval_mirror``, the rule its best parameters were chosen by).
+#: ``loop.eval_mirror``, the rule its best parameters were chosen by), and optionally
+#: ``"ensemble": [DIR, ...]``: further policy folders (paths relative to this one) whose
+#: networks' action values are averaged with the folder's own (:func:`ensemble_q`).
 POLICY_FILE = "policy.json"
+
+
+def ensemble_q(q_values: evaluate.QFunction) -> evaluate.QFunction:
+    """The mean of ``q_values`` over networks whose parameters are stacked on a leading axis.
+
+    Args:
+        q_values: one network's ``(params, obs (B, D)) -> (B, A)``.
+
+    Returns:
+        ``(params, obs (B, D)) -> (B, A)`` for ``params`` whose every leaf has a leading axis
+        of ``M`` networks: the mean of their ``M`` values of each joint action (averaged
+        DQN at action time, which steadies a greedy policy whose networks err differently).
+    """
+
+    def q(params: Any, obs: jax.Array) -> jax.Array:
+        return jnp.mean(jax.vmap(q_values, in_axes=(0, None))(params, obs), axis=0)
+
+    return q
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -29,7 +51,8 @@ class Policy:
     ``(B,)`` (int32). It works inside ``jax.jit`` and ``jax.vmap``.
 
     Attributes:
-        params: the online network's parameters.
+        params: the online network's parameters; for an ensemble of ``networks`` networks,
+            every leaf stacked on a leading axis of that size (member 0 the folder's own).
         config: the run's configuration.
         stage: the stage whose best parameters these are.
         task: that stage's task.
@@ -41,6 +64,8 @@ class Policy:
             (:data:`bipedrl.config.Q_RULES`; :func:`bipedrl.symmetry.symmetric_q`): ``off``
             (the network alone), ``mean`` or ``max`` of the two views, or ``right`` / ``left``
             (the view that puts the goal on that side).
+        networks: networks whose action values are averaged (:func:`ensemble_q`); 1 for
+            one network. The mirror rule applies to the average.
     """
 
     params: Any
@@ -52,9 +77,11 @@ class Policy:
     observation_size: int
     meta: dict[str, Any]
     mirror: str = "off"
+    networks: int = 1
 
     def __post_init__(self) -> None:
         _validate.choice("mirror", self.mirror, Q_RULES)
+        _validate.number("networks", self.networks, low=1, integer=True)
 
     @property
     def robot(self) -> str:
@@ -84,15 +111,15 @@ class Policy:
     def q_function(self) -> evaluate.QFunction:
         """``(params, obs (B, D)) -> (B, num_actions)`` joint-action values, mirror included."""
         learner = dqn.make_learner(self.config.dqn, self.num_actions, self.motors)
+        q = learner.q_values if self.networks == 1 else ensemble_q(learner.q_values)
         if self.mirror == "off":
-            return learner.q_values
-        m = symmetry.robot_mirror(self.robot)
-        return symmetry.symmetric_q(learner.q_values, m, self.mirror)
+            return q
+        return symmetry.symmetric_q(q, symmetry.robot_mirror(self.robot), self.mirror)
 
     def __call__(self, obs: jax.Array) -> jax.Array:
         obs = jnp.asarray(obs)
         batch = obs[None] if obs.ndim == 1 else obs
-        if self.mirror == "off":
+        if self.mirror == "off" and self.networks == 1:
             learner = dqn.make_learner(self.config.dqn, self.num_actions, self.motors)
             actions = learner.greedy(self.params, batch)
         else:
@@ -127,42 +154,110 @@ def write_env_spec(run_dir: pathlib.Path, env: Any) -> None:
     (pathlib.Path(run_dir) / "env.json").write_text(json.dumps(spec))
 
 
-def _read_mirror(run_dir: pathlib.Path, default: str) -> str:
-    """The mirror rule of ``run_dir``'s :data:`POLICY_FILE` (``default`` without one).
+def read_policy_file(run_dir: pathlib.Path, default: str) -> tuple[str, tuple[pathlib.Path, ...]]:
+    """The mirror rule and ensemble members of ``run_dir``'s :data:`POLICY_FILE`.
+
+    Args:
+        run_dir: a run directory or policy folder.
+        default: the rule where the file names none (or there is no file).
+
+    Returns:
+        ``(rule, members)``: the members' folders (``run_dir`` joined with each path of
+        ``"ensemble"``; empty for one network).
 
     Raises:
-        CheckpointError: the file is not JSON of the form ``{"mirror": RULE}``, naming the
-            allowed rules.
+        CheckpointError: the file is not JSON of the form ``{"mirror": RULE}`` or
+            ``{"mirror": RULE, "ensemble": [DIR, ...]}`` (a non-empty list of relative paths),
+            naming the allowed rules.
     """
     path = run_dir / POLICY_FILE
     if not path.is_file():
-        return default
+        return default, ()
     try:
         spec = json.loads(path.read_text())
     except ValueError as e:
         raise checkpoint.CheckpointError(f"{path}: not JSON ({e})") from e
-    if not (isinstance(spec, dict) and set(spec) == {"mirror"}) or spec["mirror"] not in Q_RULES:
+    if (
+        not isinstance(spec, dict)
+        or not {"mirror"} <= set(spec) <= {"mirror", "ensemble"}
+        or spec["mirror"] not in Q_RULES
+    ):
         raise checkpoint.CheckpointError(
-            f'{path}: must be {{"mirror": RULE}} with RULE one of {", ".join(Q_RULES)};'
-            f" got {spec!r}"
+            f'{path}: must be {{"mirror": RULE}} with RULE one of {", ".join(Q_RULES)}, and '
+            f'optionally "ensemble": [DIR, ...]; got {spec!r}'
         )
-    return spec["mirror"]
+    members = spec.get("ensemble", [])
+    if "ensemble" in spec and not (
+        isinstance(members, list)
+        and members
+        and all(isinstance(m, str) and m and not pathlib.Path(m).is_absolute() for m in members)
+    ):
+        raise checkpoint.CheckpointError(
+            f'{path}: "ensemble" must be a non-empty list of folders relative to {run_dir}; '
+            f"got {members!r}"
+        )
+    return spec["mirror"], tuple(run_dir / m for m in members)
+
+
+#: The config fields an ensemble's networks share (they are stacked into one batch).
+_NETWORK_FIELDS = ("env.robot", "env.observation", "dqn.hidden", "dqn.head", "dqn.layer_norm")
+
+
+def _with_members(policy: Policy, members: tuple[pathlib.Path, ...], where: pathlib.Path) -> Policy:
+    """``policy`` with the networks of ``members`` stacked after its own.
+
+    Raises:
+        CheckpointError: a member that does not load, is itself an ensemble, or has another
+            robot, observation, network or action and observation sizes than ``policy``.
+    """
+    mine = (policy.num_actions, policy.motors, policy.observation_size)
+    stacked = [policy.params]
+    for folder in members:
+        try:
+            other = load_policy(folder)
+        except checkpoint.CheckpointError as e:
+            raise checkpoint.CheckpointError(f"{where / POLICY_FILE}: member {folder}: {e}") from e
+        if other.networks > 1:
+            raise checkpoint.CheckpointError(
+                f"{where / POLICY_FILE}: member {folder} is itself an ensemble; name its members"
+            )
+        differ = [
+            f"{name} {operator.attrgetter(name)(other.config)!r} "
+            f"(this policy: {operator.attrgetter(name)(policy.config)!r})"
+            for name in _NETWORK_FIELDS
+            if operator.attrgetter(name)(other.config) != operator.attrgetter(name)(policy.config)
+        ]
+        if (other.num_actions, other.motors, other.observation_size) != mine:
+            differ.append("num_actions, motors, observation_size")
+        if differ:
+            raise checkpoint.CheckpointError(
+                f"{where / POLICY_FILE}: member {folder} differs: " + ", ".join(differ)
+            )
+        stacked.append(other.params)
+    params = jax.tree.map(lambda *xs: jnp.stack(xs), *stacked)
+    return dataclasses.replace(policy, params=params, networks=len(stacked))
 
 
 def load_policy(
-    name_or_dir: str | pathlib.Path, stage: int | None = None, env: Any = None
+    name_or_dir: str | pathlib.Path,
+    stage: int | None = None,
+    env: Any = None,
+    ensemble: bool = True,
 ) -> Policy:
     """The best evaluated parameters of a run as a stand-alone :class:`Policy`, acting by the
     mirror rule of its :data:`POLICY_FILE`, else the one its evaluations chose it by
-    (``loop.eval_mirror``).
+    (``loop.eval_mirror``); with the file's ``"ensemble"``, the members' networks too.
 
     Args:
         name_or_dir: a run directory, or a shipped policy's name such as ``"biped4/front"``.
         stage: which stage's best (default: the last stage that has one).
         env: if given, the environment the policy will act in (see :meth:`Policy.check_env`).
+        ensemble: load the members a :data:`POLICY_FILE` names with the folder's own network;
+            ``False``: that network alone.
 
     Raises:
-        CheckpointError: missing, damaged or foreign run or checkpoint.
+        CheckpointError: missing, damaged or foreign run or checkpoint, or an ensemble member
+            that is so or does not match the folder's network.
         ValueError: ``env`` does not match the policy.
     """
     run_dir = resolve(name_or_dir)
@@ -175,7 +270,7 @@ def load_policy(
         spec = {k: int(spec[k]) for k in ("num_actions", "motors", "observation_size")}
     except (ValueError, KeyError, TypeError) as e:
         raise checkpoint.CheckpointError(f"{spec_path}: not a valid env spec ({e!r})") from e
-    mirror = _read_mirror(run_dir, cfg.loop.eval_mirror)
+    mirror, members = read_policy_file(run_dir, cfg.loop.eval_mirror)
     plan = cfg.stage_plan()
     indices = [stage] if stage is not None else list(range(len(plan)))[::-1]
     learner = dqn.make_learner(cfg.dqn, spec["num_actions"], spec["motors"])
@@ -206,6 +301,8 @@ def load_policy(
             meta=meta,
             mirror=mirror,
         )
+        if members and ensemble:
+            policy = _with_members(policy, members, run_dir)
         if env is not None:
             policy.check_env(env)
         return policy
@@ -218,13 +315,14 @@ def export_policy(
     figures: dict[str, Any] | None = None,
     stage: int | None = None,
     mirror: str | None = None,
+    members: Sequence[pathlib.Path | str] = (),
 ) -> pathlib.Path:
     """Copy a run's best parameters, with what loads them, into a small policy folder.
 
     ``dest`` gets ``config.json``, ``env.json``, the stage's ``best/`` checkpoint, where given
     ``eval.json`` (evaluation figures), and :data:`POLICY_FILE` where the rule it acts by is
-    not its config's ``loop.eval_mirror``; :func:`load_policy` reads it like a run directory.
-    Shipped policies are exported into ``POLICIES_DIR/<robot>/<task>``.
+    not its config's ``loop.eval_mirror`` or there are ``members``; :func:`load_policy` reads
+    it like a run directory. Shipped policies are exported into ``POLICIES_DIR/<robot>/<task>``.
 
     Args:
         run_dir: a run directory.
@@ -233,32 +331,49 @@ def export_policy(
         stage: which stage's best (default: the last stage that has one).
         mirror: the rule of :data:`bipedrl.config.Q_RULES` the exported policy acts by
             (default: the run's own, as :func:`load_policy` finds it).
+        members: further run directories (or policy folders) whose best networks join an
+            ensemble with ``run_dir``'s: each is exported into ``dest/members/<k>`` and the
+            policy averages the action values of all of them (:func:`ensemble_q`).
 
     Returns:
         ``dest``.
 
     Raises:
-        CheckpointError: no loadable best checkpoint in ``run_dir``.
+        CheckpointError: no loadable best checkpoint in ``run_dir`` or a member, or a member
+            of another robot, observation or network (nothing is left at ``dest``).
         FileExistsError: ``dest`` exists.
-        ValueError: ``mirror`` is not one of the rules.
+        ValueError: ``mirror`` is not one of the rules, or ``run_dir`` is itself an ensemble.
     """
     if mirror is not None:
         _validate.choice("mirror", mirror, Q_RULES)
     run_dir, dest = pathlib.Path(run_dir), pathlib.Path(dest)
     pol = load_policy(run_dir, stage=stage)
+    if pol.networks > 1:
+        raise ValueError(f"{run_dir}: an ensemble of {pol.networks} networks; export its members")
     rule = pol.mirror if mirror is None else mirror
     if dest.exists():
         raise FileExistsError(f"{dest}: exists; export into a new folder")
     source = checkpoint.stage_dir(run_dir, pol.stage, pol.task)
     tmp = dest.with_name(dest.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
-    (tmp / source.name).mkdir(parents=True)
-    for name in ("config.json", "env.json"):
-        shutil.copy2(run_dir / name, tmp / name)
-    shutil.copytree(source / "best", tmp / source.name / "best")
-    if figures is not None:
-        (tmp / "eval.json").write_text(json.dumps(figures, indent=1) + "\n")
-    if rule != pol.config.loop.eval_mirror:
-        (tmp / POLICY_FILE).write_text(json.dumps({"mirror": rule}) + "\n")
+    try:
+        (tmp / source.name).mkdir(parents=True)
+        for name in ("config.json", "env.json"):
+            shutil.copy2(run_dir / name, tmp / name)
+        shutil.copytree(source / "best", tmp / source.name / "best")
+        if figures is not None:
+            (tmp / "eval.json").write_text(json.dumps(figures, indent=1) + "\n")
+        ensemble = [f"members/{k}" for k in range(1, len(members) + 1)]
+        for member, folder in zip(members, ensemble, strict=True):
+            export_policy(member, tmp / folder)
+        if ensemble:
+            spec = {"mirror": rule, "ensemble": ensemble}
+            (tmp / POLICY_FILE).write_text(json.dumps(spec) + "\n")
+            load_policy(tmp)  # the members fit the folder's network
+        elif rule != pol.config.loop.eval_mirror:
+            (tmp / POLICY_FILE).write_text(json.dumps({"mirror": rule}) + "\n")
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     tmp.rename(dest)
     return dest

@@ -713,13 +713,14 @@ def check_teacher(cfg: TrainConfig) -> None:
 
 def _teacher_params(cfg: TrainConfig, env: Env, like: Any) -> Any:
     """The best parameters of ``cfg.teacher`` (passed by :func:`check_teacher`), laid out
-    (sharded) like ``like``.
+    (sharded) like ``like``. A teacher is one network: of an ensemble, the folder's own
+    (member 0), which acts and initialises the learner as it did before the members joined.
 
     Raises:
         CheckpointError: no best checkpoint in the teacher's run.
         ValueError: an environment the teacher does not fit.
     """
-    teacher = load_policy(cfg.teacher, env=env)
+    teacher = load_policy(cfg.teacher, env=env, ensemble=False)
     # Built piece by piece from host copies, so that the same call serves a mesh that spans
     # several processes (each holds the same teacher).
     return jax.tree.map(

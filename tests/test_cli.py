@@ -74,7 +74,7 @@ def test_eval_prints_the_figures_as_json(tiny_run, capsys):
     assert out["task"] == "front" and out["goals"] == [[0.25, 0.0, 0.0]]
     assert out["robot"] == "biped4"
     assert out["mirror"] == "mean", "the rule its training evaluations chose it by"
-    assert out["seed"] == 0
+    assert out["networks"] == 1 and out["seed"] == 0
     assert TRAINED_RULES == ["mean"], "training evaluated by loop.eval_mirror"
 
 

@@ -13,7 +13,7 @@ import pytest
 
 from bipedrl import checkpoint, config, distributed, dqn, evaluate, load_policy, replay, training
 from bipedrl.env import make_env
-from bipedrl.policy import export_policy
+from bipedrl.policy import POLICY_FILE, export_policy
 from bipedrl.runlog import RunLogger
 
 from .toy_env import ChainEnv
@@ -262,9 +262,83 @@ def test_generation_learns_from_its_teacher(chain_run, tmp_path):
     assert (tmp_path / "gen" / "stage1-three" / "best").is_dir()
 
 
-def test_a_saved_policy_teaches_the_first_stage(chain_run, tmp_path):
+@pytest.fixture(scope="module")
+def ensemble_dir(chain_run, tmp_path_factory):
+    """The chain run's policy with a second network: its own parameters halved."""
+    run_dir, _ = chain_run
+    root = tmp_path_factory.mktemp("ensemble")
+    other = export_policy(run_dir, root / "other")
+    ckpt = checkpoint.StageCheckpoints(other / "stage0-front")
+    params, meta = ckpt.restore_best(load_policy(run_dir).params)
+    ckpt.save_best(10**9, jax.tree.map(lambda x: 0.5 * x, params), meta)
+    ckpt.close()
+    return export_policy(run_dir, root / "ens", members=[other])
+
+
+def test_an_ensemble_acts_by_its_networks_mean_action_values(chain_run, ensemble_dir):
+    run_dir, _ = chain_run
+    assert json.loads((ensemble_dir / POLICY_FILE).read_text()) == {
+        "mirror": "off",
+        "ensemble": ["members/1"],
+    }
+    policy, alone = load_policy(ensemble_dir), load_policy(run_dir)
+    assert policy.networks == 2 and alone.networks == 1
+    env = ChainEnv(CHAIN)
+    learner = dqn.make_learner(policy.config.dqn, env.num_actions, 0)
+    obs = jnp.stack([env._obs(jnp.int32(p), jnp.int32(0)) for p in range(CHAIN)])
+    halved = jax.tree.map(lambda x: 0.5 * x, alone.params)
+    mean = (learner.q_values(alone.params, obs) + learner.q_values(halved, obs)) / 2
+    np.testing.assert_allclose(policy.q_function()(policy.params, obs), mean, rtol=1e-6)
+    np.testing.assert_array_equal(jax.jit(policy)(obs), jnp.argmax(mean, axis=-1))
+    assert int(policy(obs[0])) == int(jnp.argmax(mean[0]))
+    # Without its members, the folder is the run's own network.
+    own = load_policy(ensemble_dir, ensemble=False)
+    assert own.networks == 1
+    for a, b in zip(jax.tree.leaves(own.params), jax.tree.leaves(alone.params), strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="an ensemble of 2 networks; export its members"):
+        export_policy(ensemble_dir, ensemble_dir.parent / "again")
+    assert not (ensemble_dir.parent / "again").exists()
+
+
+@pytest.mark.parametrize(
+    "ensemble, message",
+    [
+        ([], "non-empty list of folders"),
+        (["/abs/member"], "non-empty list of folders"),
+        (["members/9"], "member .*members/9: .*neither a run directory"),
+    ],
+)
+def test_a_bad_ensemble_is_refused_naming_the_file(ensemble_dir, tmp_path, ensemble, message):
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(ensemble_dir, bad)
+    (bad / POLICY_FILE).write_text(json.dumps({"mirror": "off", "ensemble": ensemble}))
+    with pytest.raises(checkpoint.CheckpointError, match=f"policy.json.*{message}"):
+        load_policy(bad)
+
+
+def test_an_ensemble_member_of_another_network_is_refused_and_nothing_exported(
+    chain_run, ensemble_dir, tmp_path
+):
+    import shutil
+
+    run_dir, _ = chain_run
+    foreign = tmp_path / "foreign"
+    shutil.copytree(ensemble_dir / "members" / "1", foreign)
+    cfg = json.loads((foreign / "config.json").read_text())
+    cfg["env"]["observation"] = "rich"
+    (foreign / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(checkpoint.CheckpointError, match=r"env.observation 'rich' \(this policy"):
+        export_policy(run_dir, tmp_path / "mixed", members=[foreign])
+    assert not (tmp_path / "mixed").exists() and not (tmp_path / "mixed.tmp").exists()
+
+
+def test_a_saved_policy_teaches_the_first_stage(chain_run, ensemble_dir, tmp_path):
     """``teacher`` makes a saved run act in the first stage and, with ``init_from_teacher``,
-    start its network; with a vanishing learning rate the new best is the teacher itself."""
+    start its network; with a vanishing learning rate the new best is the teacher itself (of
+    an ensemble, its folder's own network)."""
     teacher_dir, _ = chain_run
     base = _cfg()
     cfg = config.TrainConfig(
@@ -272,7 +346,7 @@ def test_a_saved_policy_teaches_the_first_stage(chain_run, tmp_path):
         replay=base.replay,
         loop=dataclasses.replace(base.loop, eval_every=400),
         stages=(config.StageConfig("front", 400, teacher_epsilon=0.0, init_from_teacher=True),),
-        teacher=str(teacher_dir),
+        teacher=str(ensemble_dir),  # of an ensemble, the folder's own network teaches
     )
     results = training.train(cfg, tmp_path / "taught", env=ChainEnv(CHAIN), progress=False)
     assert results[0].best["eval/success_rate"] == 1.0
