@@ -170,6 +170,37 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
+    x = sub.add_parser(
+        "export",
+        help="copy a run's best parameters into a small policy folder (or an ensemble)",
+        description="Write a policy folder that bipedrl eval/render and load_policy take: the "
+        "run's config.json, env.json and best checkpoint, with --member runs an ensemble "
+        "acting on the mean of every network's action values. Nothing is overwritten.",
+        epilog=EPILOG,
+    )
+    x.add_argument("run", type=pathlib.Path, help="run directory (or policy folder)")
+    x.add_argument("dest", type=pathlib.Path, help="the new policy folder (must not exist)")
+    x.add_argument(
+        "--member",
+        action="append",
+        default=[],
+        type=pathlib.Path,
+        metavar="RUN",
+        help="a further run whose best network joins the ensemble (repeat for more)",
+    )
+    x.add_argument(
+        "--mirror",
+        choices=config_lib.Q_RULES,
+        help="the rule the policy acts by (default: the run's own)",
+    )
+    x.add_argument("--stage", type=int, help="which stage's best (default: the last with one)")
+    x.add_argument(
+        "--figures",
+        type=pathlib.Path,
+        metavar="JSON",
+        help="evaluation figures to keep beside it as eval.json (a JSON object)",
+    )
+
     pl = sub.add_parser(
         "plot",
         help="draw learning curves of one or more runs",
@@ -374,6 +405,28 @@ def _eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    from bipedrl import policy
+
+    figures = None
+    if args.figures is not None:
+        try:
+            figures = json.loads(args.figures.read_text())
+        except (OSError, ValueError) as e:
+            raise ValueError(f"--figures {args.figures}: not a readable JSON file ({e})") from e
+        if not isinstance(figures, dict):
+            raise ValueError(f"--figures {args.figures}: must hold a JSON object")
+    try:
+        dest = policy.export_policy(
+            args.run, args.dest, figures, args.stage, args.mirror, members=args.member
+        )
+    except FileExistsError as e:
+        raise ValueError(str(e)) from None
+    pol = policy.load_policy(dest)
+    print(f"{dest}: {pol.robot} {pol.task}, {pol.networks} network(s), mirror {pol.mirror}")
+    return 0
+
+
 def _plot(args: argparse.Namespace) -> int:
     from bipedrl import plotting
 
@@ -410,7 +463,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parse(argv)
     from bipedrl.training import NonFiniteError
 
-    handlers = {"train": _train, "eval": _eval, "render": _render, "plot": _plot, "bench": _bench}
+    handlers = {
+        "train": _train,
+        "eval": _eval,
+        "render": _render,
+        "export": _export,
+        "plot": _plot,
+        "bench": _bench,
+    }
     try:
         return handlers[args.command](args)
     except NonFiniteError as e:

@@ -102,10 +102,29 @@ def test_eval_acts_by_the_exported_mirror_rule_unless_told_otherwise(tiny_run, t
     assert not (export_policy(tiny_run, tmp_path / "own") / POLICY_FILE).exists(), "its config's"
     dest = export_policy(tiny_run, tmp_path / "max", mirror="max")
     assert json.loads((dest / POLICY_FILE).read_text()) == {"mirror": "max"}
+    # `bipedrl export` with a member: an ensemble of two networks acting by the rule given.
+    figures = tmp_path / "figures.json"
+    figures.write_text('{"success_rate": 1.0}')
+    ens = tmp_path / "ens"
+    argv = ["export", str(tiny_run), str(ens), "--member", str(tiny_run), "--mirror", "max"]
+    assert cli.main([*argv, "--figures", str(figures)]) == 0
+    assert json.loads((ens / POLICY_FILE).read_text()) == {
+        "mirror": "max",
+        "ensemble": ["members/1"],
+    }
+    assert json.loads((ens / "eval.json").read_text()) == {"success_rate": 1.0}
     capsys.readouterr()
     for extra, rule in (([], "max"), (["--mirror", "off"], "off")):
-        assert cli.main(["eval", str(dest), "--episodes", "1", "--json", *extra]) == 0
-        assert json.loads(capsys.readouterr().out)["mirror"] == rule
+        assert cli.main(["eval", str(ens), "--episodes", "1", "--json", *extra]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert (out["mirror"], out["networks"]) == (rule, 2)
+    assert cli.main(argv) == 2, "an existing folder is never overwritten"
+    assert "ens: exists" in capsys.readouterr().err
+    figures.write_text("[1, 2]")
+    bad = ["export", str(tiny_run), str(tmp_path / "fig"), "--figures", str(figures)]
+    assert cli.main(bad) == 2
+    assert "figures.json: must hold a JSON object" in capsys.readouterr().err
+    assert not (tmp_path / "fig").exists()
     with pytest.raises(ValueError, match="mirror='sideways' is not allowed"):
         export_policy(tiny_run, tmp_path / "bad", mirror="sideways")
     assert not (tmp_path / "bad").exists()
