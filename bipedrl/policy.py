@@ -208,7 +208,7 @@ def _with_members(policy: Policy, members: tuple[pathlib.Path, ...], where: path
 
     Raises:
         CheckpointError: a member that does not load, is itself an ensemble, or has another
-            robot, observation, network or action and observation sizes than ``policy``.
+            robot, observation, network, task or action and observation sizes than ``policy``.
     """
     mine = (policy.num_actions, policy.motors, policy.observation_size)
     stacked = [policy.params]
@@ -227,6 +227,8 @@ def _with_members(policy: Policy, members: tuple[pathlib.Path, ...], where: path
             for name in _NETWORK_FIELDS
             if operator.attrgetter(name)(other.config) != operator.attrgetter(name)(policy.config)
         ]
+        if other.task != policy.task:
+            differ.append(f"task {other.task!r} (this policy: {policy.task!r})")
         if (other.num_actions, other.motors, other.observation_size) != mine:
             differ.append("num_actions, motors, observation_size")
         if differ:
@@ -340,7 +342,7 @@ def export_policy(
 
     Raises:
         CheckpointError: no loadable best checkpoint in ``run_dir`` or a member, or a member
-            of another robot, observation or network (nothing is left at ``dest``).
+            of another robot, observation, network or task (nothing is left at ``dest``).
         FileExistsError: ``dest`` exists.
         ValueError: ``mirror`` is not one of the rules, or ``run_dir`` is itself an ensemble.
     """

@@ -319,8 +319,15 @@ def test_a_bad_ensemble_is_refused_naming_the_file(ensemble_dir, tmp_path, ensem
         load_policy(bad)
 
 
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("observation", "rich", r"env.observation 'rich' \(this policy"),
+        ("task", "far", r"task 'far' \(this policy: 'front'\)"),
+    ],
+)
 def test_an_ensemble_member_of_another_network_is_refused_and_nothing_exported(
-    chain_run, ensemble_dir, tmp_path
+    chain_run, ensemble_dir, tmp_path, field, value, message
 ):
     import shutil
 
@@ -328,9 +335,11 @@ def test_an_ensemble_member_of_another_network_is_refused_and_nothing_exported(
     foreign = tmp_path / "foreign"
     shutil.copytree(ensemble_dir / "members" / "1", foreign)
     cfg = json.loads((foreign / "config.json").read_text())
-    cfg["env"]["observation"] = "rich"
+    cfg["env"][field] = value
     (foreign / "config.json").write_text(json.dumps(cfg))
-    with pytest.raises(checkpoint.CheckpointError, match=r"env.observation 'rich' \(this policy"):
+    if field == "task":  # the stage folder is named after its task
+        (foreign / "stage0-front").rename(foreign / f"stage0-{value}")
+    with pytest.raises(checkpoint.CheckpointError, match=message):
         export_policy(run_dir, tmp_path / "mixed", members=[foreign])
     assert not (tmp_path / "mixed").exists() and not (tmp_path / "mixed.tmp").exists()
 
