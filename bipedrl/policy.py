@@ -154,7 +154,7 @@ def write_env_spec(run_dir: pathlib.Path, env: Any) -> None:
     (pathlib.Path(run_dir) / "env.json").write_text(json.dumps(spec))
 
 
-def read_policy_file(run_dir: pathlib.Path, default: str) -> tuple[str, tuple[pathlib.Path, ...]]:
+def _read_policy_file(run_dir: pathlib.Path, default: str) -> tuple[str, tuple[pathlib.Path, ...]]:
     """The mirror rule and ensemble members of ``run_dir``'s :data:`POLICY_FILE`.
 
     Args:
@@ -199,8 +199,19 @@ def read_policy_file(run_dir: pathlib.Path, default: str) -> tuple[str, tuple[pa
     return spec["mirror"], tuple(run_dir / m for m in members)
 
 
-#: The config fields an ensemble's networks share (they are stacked into one batch).
-_NETWORK_FIELDS = ("env.robot", "env.observation", "dqn.hidden", "dqn.head", "dqn.layer_norm")
+#: The config fields two runs' networks share where one stands in for the other: a teacher's
+#: parameters start a learner, and an ensemble's are stacked into one batch.
+NETWORK_FIELDS = ("env.robot", "env.observation", "dqn.hidden", "dqn.head", "dqn.layer_norm")
+
+
+def network_differences(theirs: TrainConfig, ours: TrainConfig, label: str) -> list[str]:
+    """``"FIELD THEIRS (LABEL: OURS)"`` for each of :data:`NETWORK_FIELDS` that differs."""
+    differ = []
+    for name in NETWORK_FIELDS:
+        t, o = operator.attrgetter(name)(theirs), operator.attrgetter(name)(ours)
+        if t != o:
+            differ.append(f"{name} {t!r} ({label}: {o!r})")
+    return differ
 
 
 def _with_members(policy: Policy, members: tuple[pathlib.Path, ...], where: pathlib.Path) -> Policy:
@@ -221,12 +232,7 @@ def _with_members(policy: Policy, members: tuple[pathlib.Path, ...], where: path
             raise checkpoint.CheckpointError(
                 f"{where / POLICY_FILE}: member {folder} is itself an ensemble; name its members"
             )
-        differ = [
-            f"{name} {operator.attrgetter(name)(other.config)!r} "
-            f"(this policy: {operator.attrgetter(name)(policy.config)!r})"
-            for name in _NETWORK_FIELDS
-            if operator.attrgetter(name)(other.config) != operator.attrgetter(name)(policy.config)
-        ]
+        differ = network_differences(other.config, policy.config, "this policy")
         if other.task != policy.task:
             differ.append(f"task {other.task!r} (this policy: {policy.task!r})")
         if (other.num_actions, other.motors, other.observation_size) != mine:
@@ -272,7 +278,7 @@ def load_policy(
         spec = {k: int(spec[k]) for k in ("num_actions", "motors", "observation_size")}
     except (ValueError, KeyError, TypeError) as e:
         raise checkpoint.CheckpointError(f"{spec_path}: not a valid env spec ({e!r})") from e
-    mirror, members = read_policy_file(run_dir, cfg.loop.eval_mirror)
+    mirror, members = _read_policy_file(run_dir, cfg.loop.eval_mirror)
     plan = cfg.stage_plan()
     indices = [stage] if stage is not None else list(range(len(plan)))[::-1]
     learner = dqn.make_learner(cfg.dqn, spec["num_actions"], spec["motors"])

@@ -13,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
-import operator
 import pathlib
 import shutil
 import signal
@@ -34,7 +33,7 @@ from bipedrl import config as config_lib
 from bipedrl.batching import cpu_limit, vmap_envs
 from bipedrl.config import StageConfig, TrainConfig
 from bipedrl.env import make_env
-from bipedrl.policy import load_policy, resolve, write_env_spec
+from bipedrl.policy import load_policy, network_differences, resolve, write_env_spec
 from bipedrl.runlog import RunLogger
 
 
@@ -702,11 +701,7 @@ def check_teacher(cfg: TrainConfig) -> None:
         theirs = checkpoint.read_config(resolve(cfg.teacher))
     except checkpoint.CheckpointError as e:
         raise ValueError(f"teacher={cfg.teacher!r}: {e}") from e
-    fields = ("env.robot", "env.observation", "dqn.hidden", "dqn.head", "dqn.layer_norm")
-    values = [
-        (name, operator.attrgetter(name)(theirs), operator.attrgetter(name)(cfg)) for name in fields
-    ]
-    differ = [f"{name} {t!r} (this run: {c!r})" for name, t, c in values if t != c]
+    differ = network_differences(theirs, cfg, "this run")
     if differ:
         raise ValueError(f"teacher={cfg.teacher!r} cannot teach this run: its " + ", ".join(differ))
 
