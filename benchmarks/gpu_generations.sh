@@ -6,12 +6,17 @@
 # The recipe is the CPU one that took biped4's rich `front` run to `far` (docs/results.md,
 # "`far` through a generation"), at the `gpu` preset's robots and batch.
 #
+# The robot is the teacher's when TEACHER is a shipped name (`biped6/front` trains biped6);
+# a run directory as TEACHER trains ROBOT (default biped4).
+#
 #   bash benchmarks/gpu_generations.sh OUT SECONDS TEACHER TASK [TASK ...]
 #   e.g. bash benchmarks/gpu_generations.sh /tmp/r/gen 420 biped4/three front_back sideways
 set -u
 out=$1 seconds=$2 teacher=$3
 shift 3
-common="--preset gpu --set dqn.absorbing_terminal=true --set dqn.mirror=true \
+robot=${ROBOT:-biped4}
+case $teacher in biped4/* | biped6/*) [ -d "$teacher" ] || robot=${teacher%%/*} ;; esac
+common="--preset gpu --robot $robot --set dqn.absorbing_terminal=true --set dqn.mirror=true \
  --set env.physics.torso_contacts=false --set env.observation=rich \
  --set teacher=$teacher --set dqn.learning_rate=3e-5"
 runs=()
