@@ -2,7 +2,10 @@
 # The wheels a device call carries (`.whl`, named in its `carry`), small enough that the working
 # tree with docs/img and docs/data stays under the 64 MiB a call takes:
 #   1. ../shared/device/fetch-wheels.sh, pinned to this virtual environment's versions (so run
-#      it with the project's venv active: without it the fallback pins mujoco 4.0.1);
+#      it with the project's venv active: without it the fallback pins mujoco 4.0.1), with
+#      gymnasium and the two packages it imports that the device lacks (cloudpickle,
+#      farama-notifications): benchmarks/train_throughput.py's host-side baseline steps the
+#      Gymnasium wrapper;
 #   2. mujoco_core removed: that script adds it for mujoco 4, and with mujoco 3.17 it would
 #      install over the mujoco package;
 #   3. mujoco's wheel (27 MB) rewritten without the interactive viewer's extension modules
@@ -12,7 +15,9 @@
 #   bash benchmarks/device_wheels.sh        # from the project root
 set -euo pipefail
 [[ -n ${VIRTUAL_ENV:-} ]] || { echo "activate the project's virtual environment first"; exit 1; }
-bash ../shared/device/fetch-wheels.sh
+extra=$(python3 -c "import importlib.metadata as m
+print(' '.join(f'{n}=={m.version(n)}' for n in ('gymnasium', 'cloudpickle', 'farama-notifications')))")
+bash ../shared/device/fetch-wheels.sh $extra
 rm -f .whl/mujoco_core-*.whl
 python3 - <<'EOF'
 import pathlib

@@ -1,16 +1,19 @@
 #!/usr/bin/env bash
 # Generations on one GPU from a shipped rich-state policy (session 15): each TASK is trained
-# as a second generation of TEACHER (its weights as the start, learning rate 3e-5, the
-# teacher acting for the first 20M transitions), all TASKs side by side on the card for
-# SECONDS each, then evaluated over 100 episodes per goal (benchmarks/train_parallel.sh).
-# The recipe is the CPU one that took biped4's rich `front` run to `far` (docs/results.md,
-# "`far` through a generation"), at the `gpu` preset's robots and batch.
-#
+# as a second generation of TEACHER (its weights as the start, learning rate LR (default
+# 3e-5), the teacher acting for the first HANDOVER transitions (default 20M)), all TASKs side
+# by side on the card for SECONDS each, then evaluated over 100 episodes per goal
+# (benchmarks/train_parallel.sh). The recipe is the CPU one that took biped4's rich `front`
+# run to `far` (docs/results.md, "`far` through a generation"), at the `gpu` preset's robots
+# and batch. A `{task}` in TEACHER stands for each TASK, so that every task can learn from
+# its own earlier run (session 29: `runs/b6gen/{task}`).
 # The robot is the teacher's when TEACHER is a shipped name (`biped6/front` trains biped6);
 # a run directory as TEACHER trains ROBOT (default biped4).
 #
 #   bash benchmarks/gpu_generations.sh OUT SECONDS TEACHER TASK [TASK ...]
 #   e.g. bash benchmarks/gpu_generations.sh /tmp/r/gen 420 biped4/three front_back sideways
+#        ROBOT=biped6 LR=1.5e-5 HANDOVER=10000000 \
+#          bash benchmarks/gpu_generations.sh runs/b6gen2 400 'runs/b6gen/{task}' turn
 set -u
 out=$1 seconds=$2 teacher=$3
 shift 3
@@ -18,10 +21,10 @@ robot=${ROBOT:-biped4}
 case $teacher in biped4/* | biped6/*) [ -d "$teacher" ] || robot=${teacher%%/*} ;; esac
 common="--preset gpu --robot $robot --set dqn.absorbing_terminal=true --set dqn.mirror=true \
  --set env.physics.torso_contacts=false --set env.observation=rich \
- --set teacher=$teacher --set dqn.learning_rate=3e-5"
+ --set dqn.learning_rate=${LR:-3e-5}"
 runs=()
 for task in "$@"; do
-  stage="{\"task\": \"$task\", \"total_steps\": 2000000000, \"init_from_teacher\": true, \"handover_steps\": 20000000}"
-  runs+=("$task" "$common --task $task --set 'stages=[$stage]'")
+  stage="{\"task\": \"$task\", \"total_steps\": 2000000000, \"init_from_teacher\": true, \"handover_steps\": ${HANDOVER:-20000000}}"
+  runs+=("$task" "$common --task $task --set teacher=${teacher//\{task\}/$task} --set 'stages=[$stage]'")
 done
 bash "$(dirname "$0")/train_parallel.sh" "$out" "$seconds" 100 "${runs[@]}"

@@ -1,7 +1,12 @@
-"""Plot control steps per second against the number of environments from the JSON of
-``benchmarks/env_throughput.py`` (``bipedrl bench --out``), with the C baselines as lines.
+"""Plot control steps per second against the number of environments, baselines as lines.
+
+From the JSON of ``benchmarks/env_throughput.py`` (``bipedrl bench --out``: the MJX
+environment and physics against the C engine and ``mujoco.rollout``) or of
+``benchmarks/train_throughput.py`` (the jitted training loop and the environment alone
+against the host-side DQN loop).
 
     python benchmarks/plot_throughput.py bench_env.json docs/img/env_throughput.png
+    python benchmarks/plot_throughput.py bench_train.json docs/img/train_throughput.png
 """
 
 from __future__ import annotations
@@ -15,19 +20,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Read the JSON and write the plot."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("bench_json")
-    p.add_argument("out")
-    args = p.parse_args(argv)
-    with open(args.bench_json) as f:
-        result = json.load(f)
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+def _by_count(rows: list[dict], robot: str) -> list[dict]:
+    """``robot``'s rows in ascending order of ``num_envs``."""
+    return sorted((r for r in rows if r["robot"] == robot), key=lambda r: r["num_envs"])
+
+
+def _plot_env(ax, result: dict) -> None:
+    """The MJX environment step and physics alone, the C engine's two baselines as lines."""
     for robot in sorted({r["robot"] for r in result["mjx"]}):
-        rows = sorted(
-            (r for r in result["mjx"] if r["robot"] == robot), key=lambda r: r["num_envs"]
-        )
+        rows = _by_count(result["mjx"], robot)
         n = [r["num_envs"] for r in rows]
         ax.plot(
             n, [r["env_control_steps_per_s"] for r in rows], "o-", label=f"{robot} MJX env step"
@@ -48,6 +49,39 @@ def main(argv: list[str] | None = None) -> None:
                     linestyle=":",
                     label=f"{robot} C engine, 1 thread",
                 )
+
+
+def _plot_train(ax, result: dict) -> None:
+    """The training loop and the environment alone, the host-side DQN loop as a line."""
+    for robot in sorted({r["robot"] for r in result["train"]}):
+        rows = _by_count(result["train"], robot)
+        n = [r["num_envs"] for r in rows]
+        ax.plot(n, [r["train_env_steps_per_s"] for r in rows], "o-", label=f"{robot} training loop")
+        ax.plot(
+            n, [r["env_only_steps_per_s"] for r in rows], "s--", label=f"{robot} environment alone"
+        )
+        for h in result["host_dqn"]:
+            if h["robot"] == robot:
+                ax.axhline(
+                    h["host_env_steps_per_s"],
+                    color="grey",
+                    label=f"{robot} host-side DQN loop (CleanRL's pattern)",
+                )
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Read the JSON and write the plot."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("bench_json")
+    p.add_argument("out")
+    args = p.parse_args(argv)
+    with open(args.bench_json) as f:
+        result = json.load(f)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    if "train" in result:
+        _plot_train(ax, result)
+    else:
+        _plot_env(ax, result)
     ax.set_xscale("log", base=2)
     ax.set_yscale("log")
     ax.set_xlabel("environments")

@@ -80,6 +80,29 @@ def test_plot_throughput_draws_the_committed_h100_figures(tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_plot_throughput_draws_the_committed_training_sweep(tmp_path):
+    """A training sweep's JSON draws its two curves per robot and the host loop's line."""
+    import matplotlib.pyplot as plt
+
+    module = _script("plot_throughput")
+    data = ROOT / "docs" / "data" / "2026-12-20-h200-bench" / "bench_train_sweep.json"
+    result = json.loads(data.read_text())
+    _, ax = plt.subplots()
+    module._plot_train(ax, result)
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    assert sorted(lines) == [
+        "biped4 environment alone",
+        "biped4 host-side DQN loop (CleanRL's pattern)",
+        "biped4 training loop",
+    ]
+    counts = [r["num_envs"] for r in result["train"]]
+    assert list(lines["biped4 training loop"].get_xdata()) == sorted(counts)
+    plt.close("all")
+    out = tmp_path / "train.png"
+    module.main([str(data), str(out)])
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_env_benchmark_keeps_the_baselines_and_finished_rows_when_cut_short(tmp_path, monkeypatch):
     """A sweep killed mid-way (a device call's timeout) leaves its JSON with what it measured."""
     monkeypatch.setattr(bench, "bench_c", lambda robot, **_: {"robot": robot})
