@@ -25,6 +25,11 @@ def _by_count(rows: list[dict], robot: str) -> list[dict]:
     return sorted((r for r in rows if r["robot"] == robot), key=lambda r: r["num_envs"])
 
 
+def _baseline(ax, steps_per_s: float, what: str, robot: str, linestyle: str = "-") -> None:
+    """A baseline's control steps per second as a grey horizontal line."""
+    ax.axhline(steps_per_s, color="grey", linestyle=linestyle, label=f"{robot} {what}")
+
+
 def _plot_env(ax, result: dict) -> None:
     """The MJX environment step and physics alone, the C engine's two baselines as lines."""
     for robot in sorted({r["robot"] for r in result["mjx"]}):
@@ -38,17 +43,11 @@ def _plot_env(ax, result: dict) -> None:
         )
         for c in result["c"]:
             if c["robot"] == robot:
-                ax.axhline(
-                    c["c_rollout_control_steps_per_s"],
-                    color="grey",
-                    label=f"{robot} mujoco.rollout x{c['c_rollout_threads']}",
+                threads = c["c_rollout_threads"]
+                _baseline(
+                    ax, c["c_rollout_control_steps_per_s"], f"mujoco.rollout x{threads}", robot
                 )
-                ax.axhline(
-                    c["c_single_control_steps_per_s"],
-                    color="grey",
-                    linestyle=":",
-                    label=f"{robot} C engine, 1 thread",
-                )
+                _baseline(ax, c["c_single_control_steps_per_s"], "C engine, 1 thread", robot, ":")
 
 
 def _plot_train(ax, result: dict) -> None:
@@ -62,10 +61,8 @@ def _plot_train(ax, result: dict) -> None:
         )
         for h in result["host_dqn"]:
             if h["robot"] == robot:
-                ax.axhline(
-                    h["host_env_steps_per_s"],
-                    color="grey",
-                    label=f"{robot} host-side DQN loop (CleanRL's pattern)",
+                _baseline(
+                    ax, h["host_env_steps_per_s"], "host-side DQN loop (CleanRL's pattern)", robot
                 )
 
 
