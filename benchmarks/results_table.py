@@ -7,7 +7,8 @@ the file. One row per run: success, falls, timeouts, score, steps to goal, energ
 walked, cost of transport, transitions of the run and of its best chunk, episodes and wall
 time to that chunk.
 
-With ``--evals``, each argument is a ``bipedrl eval --json`` file instead, and each row its
+With ``--evals``, each argument is a ``bipedrl eval --json`` file instead (or ``FILE:KEY``, the
+evaluation under KEY of a JSON file such as a shipped policy's ``eval.json``), and each row its
 figures to a tenth of a percent (the differences between mirror rules are a few episodes):
 file, mirror rule, episodes, success, falls, timeouts, score, steps to goal, energy per metre
 walked and cost of transport. ``--pool`` adds a row of all of them together (one policy, one
@@ -17,6 +18,8 @@ task, several seeds) and the 95 % Wilson intervals of its success and fall rates
     python benchmarks/results_table.py --evals docs/data/2026-12-18-cpu/mirror-rules/*.json
     python benchmarks/results_table.py --evals --pool \
         docs/data/2026-12-18-cpu/three-generation-mean/eval_seed{0,1_600,2}.json
+    python benchmarks/results_table.py --evals --pool \
+        bipedrl/policies/biped6/turn/eval.json:eval_cpu{,_seed1,_seed4}
 """
 
 from __future__ import annotations
@@ -125,6 +128,28 @@ def _figures(ev: dict, mass_kg: float, decimals: int) -> list[str]:
     return [*rates, f"{ev['score']:.2f}", steps, energy, cot]
 
 
+def read_eval(name: str) -> tuple[str, dict]:
+    """``FILE.json`` or ``FILE.json:KEY`` -> (row label, the ``bipedrl eval --json`` figures).
+
+    The label is the file's stem, or ``DIR:KEY`` (the file's folder) for a key in the file.
+
+    Raises:
+        OSError: the file can't be read.
+        ValueError: it is not JSON, or KEY is not in it.
+    """
+    path, key = pathlib.Path(name), None
+    if not path.exists() and ":" in name:
+        file, key = name.rsplit(":", 1)
+        path = pathlib.Path(file)
+    ev = json.loads(path.read_text())
+    if key is None:
+        return path.stem, ev
+    evals = [k for k, v in ev.items() if isinstance(v, dict)]
+    if key not in evals:
+        raise ValueError(f"no evaluation {key!r} in {path}; it has {', '.join(evals)}")
+    return f"{path.parent.name}:{key}", ev[key]
+
+
 def eval_row(label: str, ev: dict, mass_kg: float) -> str:
     """One ``--evals`` markdown row of an evaluation JSON."""
     cells = [label, ev.get("mirror", "off"), str(ev["episodes"]), *_figures(ev, mass_kg, 1)]
@@ -179,7 +204,9 @@ def main(argv: list[str] | None = None) -> None:
     """Print the header and one row per RUN."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", metavar="RUN", help="run directory, or RUN=EVAL.json")
-    p.add_argument("--evals", action="store_true", help="each RUN is a bipedrl eval --json file")
+    p.add_argument(
+        "--evals", action="store_true", help="each RUN is a bipedrl eval --json file, or FILE:KEY"
+    )
     p.add_argument("--pool", action="store_true", help="with --evals: add all of them as one row")
     args = p.parse_args(argv)
     if args.pool and not args.evals:
@@ -189,13 +216,13 @@ def main(argv: list[str] | None = None) -> None:
         evals, robots_seen = [], set()
         for name in args.runs:
             try:
-                ev = json.loads(pathlib.Path(name).read_text())
+                label, ev = read_eval(name)
                 robot = ev.get("robot") or _policy_robot(ev["policy"])
-            except (OSError, json.JSONDecodeError, KeyError, CheckpointError) as e:
+            except (OSError, ValueError, KeyError, CheckpointError) as e:
                 raise SystemExit(f"{name}: {e}") from None
             evals.append(ev)
             robots_seen.add(robot)
-            print(eval_row(pathlib.Path(name).stem, ev, robot_mass_kg(robot)))
+            print(eval_row(label, ev, robot_mass_kg(robot)))
         if args.pool:
             if len(robots_seen) != 1:
                 raise SystemExit(f"--pool needs one robot; these are of {sorted(robots_seen)}")

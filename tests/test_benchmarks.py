@@ -235,6 +235,22 @@ def test_results_table_pools_seeds_with_their_intervals(capsys):
         _script("results_table").main(["--pool", str(seeds[0])])
 
 
+def test_results_table_reads_a_shipped_policys_evaluations_by_key(capsys):
+    figures = ROOT / "bipedrl" / "policies" / "biped6" / "turn" / "eval.json"
+    keys = ("eval_cpu", "eval_cpu_seed1", "eval_cpu_seed4")
+    _script("results_table").main(["--evals", "--pool", *(f"{figures}:{k}" for k in keys)])
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert [line.split("|")[1].strip() for line in lines[2:5]] == [f"turn:{k}" for k in keys]
+    # docs/results.md, "biped6 `front_back`, `sideways` and `turn` on an H200": 4,200 episodes.
+    assert lines[-1] == (
+        "95 % intervals over 4200 episodes: success 75.9 % (74.6–77.2 %), "
+        "falls 24.1 % (22.8–25.4 %)"
+    )
+    missing = "no evaluation 'eval_gpu' in .*turn/eval.json; it has eval_cpu, eval_cpu_seed1, "
+    with pytest.raises(SystemExit, match=missing):
+        _script("results_table").main(["--evals", f"{figures}:eval_gpu"])
+
+
 def test_every_committed_evaluation_can_be_tabulated_on_a_clean_checkout(monkeypatch):
     """`results_table.py --evals` needs each evaluation's robot (its mass gives the cost of
     transport): an evaluation under docs/data names it, or names a policy that
