@@ -8,12 +8,16 @@
 # and batch. A `{task}` in TEACHER stands for each TASK, so that every task can learn from
 # its own earlier run (session 29: `runs/b6gen/{task}`).
 # The robot is the teacher's when TEACHER is a shipped name (`biped6/front` trains biped6);
-# a run directory as TEACHER trains ROBOT (default biped4).
+# a run directory as TEACHER trains ROBOT (default biped4). EXTRA holds further options for
+# every run (session 31: `EXTRA='--set loop.eval_mirror=mean'` chooses each best under the
+# `mean` mirror rule, by which biped6's `turn` and `sideways` walk best).
 #
 #   bash benchmarks/gpu_generations.sh OUT SECONDS TEACHER TASK [TASK ...]
 #   e.g. bash benchmarks/gpu_generations.sh /tmp/r/gen 420 biped4/three front_back sideways
 #        ROBOT=biped6 LR=1.5e-5 HANDOVER=10000000 \
 #          bash benchmarks/gpu_generations.sh runs/b6gen2 400 'runs/b6gen/{task}' turn
+#        ROBOT=biped6 LR=1.5e-5 HANDOVER=10000000 EXTRA='--set loop.eval_mirror=mean' \
+#          bash benchmarks/gpu_generations.sh runs/b6gen3 380 'biped6/{task}' turn sideways
 set -u
 out=$1 seconds=$2 teacher=$3
 shift 3
@@ -21,7 +25,7 @@ robot=${ROBOT:-biped4}
 case $teacher in biped4/* | biped6/*) [ -d "$teacher" ] || robot=${teacher%%/*} ;; esac
 common="--preset gpu --robot $robot --set dqn.absorbing_terminal=true --set dqn.mirror=true \
  --set env.physics.torso_contacts=false --set env.observation=rich \
- --set dqn.learning_rate=${LR:-3e-5}"
+ --set dqn.learning_rate=${LR:-3e-5} ${EXTRA:-}"
 runs=()
 for task in "$@"; do
   stage="{\"task\": \"$task\", \"total_steps\": 2000000000, \"init_from_teacher\": true, \"handover_steps\": ${HANDOVER:-20000000}}"
