@@ -241,10 +241,10 @@ def test_results_table_reads_a_shipped_policys_evaluations_by_key(capsys):
     _script("results_table").main(["--evals", "--pool", *(f"{figures}:{k}" for k in keys)])
     lines = capsys.readouterr().out.strip().splitlines()
     assert [line.split("|")[1].strip() for line in lines[2:5]] == [f"turn:{k}" for k in keys]
-    # docs/results.md, "biped6 `front_back`, `sideways` and `turn` on an H200": 4,200 episodes.
+    # docs/results.md, "biped6 by the `mean` mirror rule": 4,200 episodes.
     assert lines[-1] == (
-        "95 % intervals over 4200 episodes: success 75.9 % (74.6–77.2 %), "
-        "falls 24.1 % (22.8–25.4 %)"
+        "95 % intervals over 4200 episodes: success 88.4 % (87.4–89.3 %), "
+        "falls 11.6 % (10.7–12.6 %)"
     )
     missing = "no evaluation 'eval_gpu' in .*turn/eval.json; it has eval_cpu, eval_cpu_seed1, "
     with pytest.raises(SystemExit, match=missing):
