@@ -241,10 +241,9 @@ def test_results_table_reads_a_shipped_policys_evaluations_by_key(capsys):
     _script("results_table").main(["--evals", "--pool", *(f"{figures}:{k}" for k in keys)])
     lines = capsys.readouterr().out.strip().splitlines()
     assert [line.split("|")[1].strip() for line in lines[2:5]] == [f"turn:{k}" for k in keys]
-    # docs/results.md, "biped6 by the `mean` mirror rule": 4,200 episodes.
+    # docs/results.md, "biped6 `sideways` and `turn` through a CPU generation": 4,200 episodes.
     assert lines[-1] == (
-        "95 % intervals over 4200 episodes: success 88.4 % (87.4–89.3 %), "
-        "falls 11.6 % (10.7–12.6 %)"
+        "95 % intervals over 4200 episodes: success 91.6 % (90.7–92.4 %), falls 8.4 % (7.6–9.3 %)"
     )
     missing = "no evaluation 'eval_gpu' in .*turn/eval.json; it has eval_cpu, eval_cpu_seed1, "
     with pytest.raises(SystemExit, match=missing):
