@@ -8,7 +8,10 @@
 #      Gymnasium wrapper;
 #   2. mujoco_core removed: that script adds it for mujoco 4, and with mujoco 3.17 it would
 #      install over the mujoco package;
-#   3. mujoco's wheel (27 MB) rewritten without the interactive viewer's extension modules
+#   3. the wheels that nothing run on the device imports removed (session 32, when the tree had
+#      grown past the limit): pyopengl and glfw (mujoco's rendering and viewer), flask,
+#      flask-cors, blinker and itsdangerous (brax's web viewer);
+#   4. mujoco's wheel (27 MB) rewritten without the interactive viewer's extension modules
 #      (mujoco/experimental, _simulate, _render_filament; about 18 MB), which neither training,
 #      evaluation, the benchmarks nor `mujoco.rollout` import.
 #
@@ -18,7 +21,7 @@ set -euo pipefail
 extra=$(python3 -c "import importlib.metadata as m
 print(' '.join(f'{n}=={m.version(n)}' for n in ('gymnasium', 'cloudpickle', 'farama-notifications')))")
 bash ../shared/device/fetch-wheels.sh $extra
-rm -f .whl/mujoco_core-*.whl
+rm -f .whl/mujoco_core-*.whl .whl/{pyopengl,glfw,flask,flask_cors,blinker,itsdangerous}-*.whl
 python3 - <<'EOF'
 import pathlib
 import zipfile
