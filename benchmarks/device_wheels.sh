@@ -12,8 +12,9 @@
 #      grown past the limit): pyopengl and glfw (mujoco's rendering and viewer), flask,
 #      flask-cors, blinker and itsdangerous (brax's web viewer);
 #   4. mujoco's wheel (27 MB) rewritten without the interactive viewer's extension modules
-#      (mujoco/experimental, _simulate, _render_filament; about 18 MB), which neither training,
-#      evaluation, the benchmarks nor `mujoco.rollout` import.
+#      (mujoco/experimental, _simulate, _render_filament; about 18 MB), and mujoco-mjx's (7 MB)
+#      without its test models (mujoco/mjx/test_data, about 6 MB; session 32), which neither
+#      training, evaluation, the benchmarks nor `mujoco.rollout` import.
 #
 #   bash benchmarks/device_wheels.sh        # from the project root
 set -euo pipefail
@@ -26,20 +27,26 @@ python3 - <<'EOF'
 import pathlib
 import zipfile
 
-DROP = ("mujoco/experimental/", "mujoco/_simulate.", "mujoco/_render_filament.")
-(wheel,) = pathlib.Path(".whl").glob("mujoco-[0-9]*.whl")
-slim = wheel.with_suffix(".slim")
-with zipfile.ZipFile(wheel) as src, zipfile.ZipFile(slim, "w", zipfile.ZIP_DEFLATED) as dst:
-    kept = [i for i in src.infolist() if not i.filename.startswith(DROP)]
-    names = {i.filename for i in kept}
-    for info in kept:
-        data = src.read(info)
-        if info.filename.endswith(".dist-info/RECORD"):
-            rows = data.decode().splitlines()
-            data = "".join(f"{r}\n" for r in rows if r.split(",")[0] in names).encode()
-        dst.writestr(info, data)
-before, after = wheel.stat().st_size, slim.stat().st_size
-slim.replace(wheel)
-print(f"{wheel.name}: {before / 2**20:.1f} -> {after / 2**20:.1f} MiB")
+# What each wheel loses: no import of training, evaluation, the benchmarks or mujoco.rollout
+# reaches these.
+DROP = {
+    "mujoco-[0-9]*.whl": ("mujoco/experimental/", "mujoco/_simulate.", "mujoco/_render_filament."),
+    "mujoco_mjx-[0-9]*.whl": ("mujoco/mjx/test_data/",),
+}
+for pattern, drop in DROP.items():
+    (wheel,) = pathlib.Path(".whl").glob(pattern)
+    slim = wheel.with_suffix(".slim")
+    with zipfile.ZipFile(wheel) as src, zipfile.ZipFile(slim, "w", zipfile.ZIP_DEFLATED) as dst:
+        kept = [i for i in src.infolist() if not i.filename.startswith(drop)]
+        names = {i.filename for i in kept}
+        for info in kept:
+            data = src.read(info)
+            if info.filename.endswith(".dist-info/RECORD"):
+                rows = data.decode().splitlines()
+                data = "".join(f"{r}\n" for r in rows if r.split(",")[0] in names).encode()
+            dst.writestr(info, data)
+    before, after = wheel.stat().st_size, slim.stat().st_size
+    slim.replace(wheel)
+    print(f"{wheel.name}: {before / 2**20:.1f} -> {after / 2**20:.1f} MiB")
 EOF
 du -sh .whl
