@@ -8,8 +8,8 @@
 #      Gymnasium wrapper;
 #   2. mujoco_core removed: that script adds it for mujoco 4, and with mujoco 3.17 it would
 #      install over the mujoco package;
-#   3. the wheels that nothing run on the device imports removed (session 32, when the tree had
-#      grown past the limit): pyopengl and glfw (mujoco's rendering and viewer), flask,
+#   3. the wheels removed that no command run on the device imports (session 32, when the tree
+#      had grown past the limit): pyopengl and glfw (mujoco's rendering and viewer), flask,
 #      flask-cors, blinker and itsdangerous (brax's web viewer);
 #   4. mujoco's wheel (27 MB) rewritten without the interactive viewer's extension modules
 #      (mujoco/experimental, _simulate, _render_filament; about 18 MB), and mujoco-mjx's (7 MB)
