@@ -169,6 +169,10 @@ class LoopConfig:
             own PRNG key), and its parameters become the best only if the mean of the two
             scores beats the best's, which is then that mean: the choice among many noisy
             evaluations is made on half their variance, and picks less luck.
+        act_mirror: the robots also act by ``eval_mirror``'s rule while they collect
+            transitions (the learner, and a teacher before its handover; epsilon-greedy as
+            ever), so that the buffer holds the policy the run is judged by, not the network
+            alone. Needs an ``eval_mirror`` other than ``off``.
     """
 
     num_envs: int = 1
@@ -180,6 +184,7 @@ class LoopConfig:
     bootstrap_on_timeout: bool = False
     eval_mirror: str = "off"
     eval_confirm: bool = False
+    act_mirror: bool = False
 
     def __post_init__(self) -> None:
         _validate.number("loop.num_envs", self.num_envs, low=1, integer=True)
@@ -191,6 +196,12 @@ class LoopConfig:
         _validate.boolean("loop.bootstrap_on_timeout", self.bootstrap_on_timeout)
         _validate.choice("loop.eval_mirror", self.eval_mirror, Q_RULES)
         _validate.boolean("loop.eval_confirm", self.eval_confirm)
+        _validate.boolean("loop.act_mirror", self.act_mirror)
+        if self.act_mirror and self.eval_mirror == "off":
+            raise ValueError(
+                "loop.act_mirror=true acts by loop.eval_mirror's rule, which is 'off'; set "
+                f"loop.eval_mirror to one of {', '.join(repr(r) for r in Q_RULES if r != 'off')}"
+            )
 
     def chunk_transitions(self) -> int:
         """Transitions per jitted chunk: ``num_envs * chunk_steps``."""

@@ -23,6 +23,9 @@ from bipedrl.config import DQNConfig
 #: One network's variables, as ``QNetwork.init`` returns them (``{"params": {...}}``).
 Params = VariableDict
 
+#: An epsilon-greedy policy: ``(params, obs (B, D), key, epsilon) -> (B,) int32`` joint actions.
+ActFn = Callable[[Params, jax.Array, jax.Array, jax.Array | float], jax.Array]
+
 
 @struct.dataclass
 class OnlineAndTarget:
@@ -120,6 +123,28 @@ def epsilon(cfg: DQNConfig, transitions: jax.Array | int) -> jax.Array:
     return jnp.where(t < 0, 1.0, decayed).astype(jnp.float32)
 
 
+def explore(
+    greedy_actions: jax.Array, key: jax.Array, epsilon: jax.Array | float, num_actions: int
+) -> jax.Array:
+    """Epsilon-greedy: each greedy action replaced, with probability ``epsilon``, by a
+    uniformly random joint action.
+
+    Args:
+        greedy_actions: ``(B,)`` integer joint actions.
+        key: PRNG key.
+        epsilon: the random-action rate in ``[0, 1]``, a float or traced scalar.
+        num_actions: joint actions to draw from (``3**motors``).
+
+    Returns:
+        ``(B,)`` int32 joint actions.
+    """
+    key_explore, key_action = jax.random.split(key)
+    batch_size = greedy_actions.shape[0]
+    random = jax.random.uniform(key_explore, (batch_size,)) < epsilon
+    random_action = jax.random.randint(key_action, (batch_size,), 0, num_actions)
+    return jnp.where(random, random_action, greedy_actions).astype(jnp.int32)
+
+
 class Learner(NamedTuple):
     """Pure functions of one DQN learner, all jittable.
 
@@ -131,8 +156,8 @@ class Learner(NamedTuple):
         update: ``(state, batch: replay.Batch) -> (state, metrics)``, one gradient step and
             target update; metrics are float32 scalars ``loss``, ``q_mean``, ``td_abs_mean``,
             ``grad_norm``.
-        act: ``(params, obs (B, D), key, epsilon) -> (B,) int32``, epsilon-greedy: with
-            probability ``epsilon`` a uniformly random joint action.
+        act: ``(params, obs (B, D), key, epsilon) -> (B,) int32``, epsilon-greedy
+            (:func:`explore`): with probability ``epsilon`` a uniformly random joint action.
         greedy: ``(params, obs (B, D)) -> (B,) int32``.
         q_values: ``(params, obs (B, D)) -> (B, num_actions)`` joint-action values.
         axis_name: the mapped axis ``update`` averages its gradients over, or ``None``.
@@ -140,7 +165,7 @@ class Learner(NamedTuple):
 
     init: Callable[[jax.Array, jax.Array], DQNState]
     update: Callable[[DQNState, replay.Batch], tuple[DQNState, dict[str, jax.Array]]]
-    act: Callable[[Params, jax.Array, jax.Array, jax.Array | float], jax.Array]
+    act: ActFn
     greedy: Callable[[Params, jax.Array], jax.Array]
     q_values: Callable[[Params, jax.Array], jax.Array]
     axis_name: str | None = None
@@ -249,11 +274,7 @@ def make_learner(
     def act(
         params: Params, obs: jax.Array, key: jax.Array, epsilon: jax.Array | float
     ) -> jax.Array:
-        key_explore, key_action = jax.random.split(key)
-        batch_size = obs.shape[0]
-        explore = jax.random.uniform(key_explore, (batch_size,)) < epsilon
-        random_action = jax.random.randint(key_action, (batch_size,), 0, num_actions)
-        return jnp.where(explore, random_action, greedy(params, obs)).astype(jnp.int32)
+        return explore(greedy(params, obs), key, epsilon, num_actions)
 
     def q_values(params: Params, obs: jax.Array) -> jax.Array:
         return networks.action_values(apply(params, obs), cfg.head)

@@ -31,7 +31,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from bipedrl import checkpoint, distributed, dqn, encoding, evaluate, replay, symmetry
 from bipedrl import config as config_lib
 from bipedrl.batching import cpu_limit, vmap_envs
-from bipedrl.config import StageConfig, TrainConfig
+from bipedrl.config import LoopConfig, StageConfig, TrainConfig
 from bipedrl.env import make_env
 from bipedrl.policy import load_policy, network_differences, resolve, write_env_spec
 from bipedrl.runlog import RunLogger
@@ -185,6 +185,22 @@ def eval_q_values(env: Env, learner: dqn.Learner, rule: str) -> evaluate.QFuncti
     return symmetry.symmetric_q(learner.q_values, _mirror_of(env, f"loop.eval_mirror={rule}"), rule)
 
 
+def behaviour(env: Env, learner: dqn.Learner, loop: LoopConfig) -> dqn.ActFn:
+    """The epsilon-greedy policy by which a run's robots collect transitions, learner and
+    teacher alike: ``(params, obs (B, D), key, epsilon) -> (B,) int32``. The network alone
+    (``learner.act``), or with ``loop.act_mirror`` the greedy actions of
+    :func:`eval_q_values` under ``loop.eval_mirror``, the policy the run is judged by."""
+    if not loop.act_mirror:
+        return learner.act
+    q_values = eval_q_values(env, learner, loop.eval_mirror)
+
+    def act(params: Any, obs: jax.Array, key: jax.Array, eps: jax.Array | float) -> jax.Array:
+        q = q_values(params, obs)
+        return dqn.explore(jnp.argmax(q, axis=-1), key, eps, q.shape[-1])
+
+    return act
+
+
 def make_chunk(
     env: Env,
     learner: dqn.Learner,
@@ -230,6 +246,7 @@ def make_chunk(
     traces = [0]
 
     mirror = _mirror_of(env) if d.mirror else None
+    act_by = behaviour(env, learner, cfg.loop)
     pack, unpack = obs_storage(env, cfg.replay.compact_obs)
 
     def updates(learner_state: dqn.DQNState, buffer: replay.ReplayState, key: jax.Array):
@@ -252,15 +269,15 @@ def make_chunk(
         k_act, k_teach, k_reset, k_upd = (jax.random.fold_in(k, here) for k in local)
         obs = s.env_state.obs
         if teacher:
-            taught = learner.act(teacher_params, obs, k_teach, stage.teacher_epsilon)
+            taught = act_by(teacher_params, obs, k_teach, stage.teacher_epsilon)
             handed = (stage.handover_steps > 0) & (s.transitions >= stage.handover_steps)
-            late = learner.act(s.learner.params.online, obs, k_act, d.epsilon_end)
+            late = act_by(s.learner.params.online, obs, k_act, d.epsilon_end)
             act = jnp.where(handed, late, taught)
             # The random-action rate that acted, for the metrics: not the epsilon schedule.
             eps = jnp.where(handed, d.epsilon_end, stage.teacher_epsilon)
         else:
             eps = dqn.epsilon(d, s.transitions)
-            act = learner.act(s.learner.params.online, obs, k_act, eps)
+            act = act_by(s.learner.params.online, obs, k_act, eps)
         nxt = step(s.env_state, act)
         # A non-finite observation or reward ends that episode like a physics fault: it is
         # stored zeroed as a terminal transition and never reaches the buffer as NaN.

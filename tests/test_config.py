@@ -47,6 +47,8 @@ from bipedrl.env_config import EnvConfig
         (lambda: LoopConfig(seed=-1), "loop.seed"),
         (lambda: LoopConfig(bootstrap_on_timeout="no"), "loop.bootstrap_on_timeout"),
         (lambda: LoopConfig(eval_mirror="both"), "loop.eval_mirror"),
+        (lambda: LoopConfig(act_mirror="yes", eval_mirror="mean"), "loop.act_mirror"),
+        (lambda: LoopConfig(act_mirror=True), "loop.act_mirror"),
         (lambda: StageConfig(task="moon", total_steps=10), "stage.task"),
         (lambda: StageConfig(task="front", total_steps=0), "stage.total_steps"),
         (lambda: StageConfig("front", 10, teacher_epsilon=2.0), "stage.teacher_epsilon"),

@@ -234,6 +234,44 @@ def test_the_trainer_mirrors_its_samples_only_when_asked(mirror, monkeypatch):
     assert bool(calls) == mirror
 
 
+@pytest.mark.parametrize("act_mirror", [True, False])
+def test_the_robots_act_by_the_mirror_rule_only_when_asked(act_mirror, monkeypatch):
+    """With ``loop.act_mirror`` the chunk builds the evaluations' symmetric values for the
+    learner and the teacher to act by; without it the robots act by the network alone."""
+    rules = []
+    real = symmetry.symmetric_q
+    monkeypatch.setattr(symmetry, "symmetric_q", lambda q, m, r: rules.append(r) or real(q, m, r))
+    cfg = _tiny(True)
+    loop = dataclasses.replace(cfg.loop, eval_mirror="mean", act_mirror=act_mirror)
+    cfg = dataclasses.replace(cfg, loop=loop)
+    env = bipedrl.make_env("biped4", "front")
+    learner = dqn.make_learner(cfg.dqn, env.num_actions, env.motors, axis_name=distributed.AXIS)
+    chunk = training.make_chunk(env, learner, cfg, cfg.stage_plan()[0], teacher=True)
+    key = jax.random.PRNGKey(0)
+    state = jax.eval_shape(lambda: training.init_state(env, learner, cfg, key))
+    jax.eval_shape(chunk.run, state, state.learner.params.online)
+    assert rules == (["mean"] if act_mirror else [])
+
+
+def test_acting_by_the_mirror_rule_is_epsilon_greedy_on_its_values(turn_states):
+    cfg = _tiny(True)
+    env = bipedrl.make_env("biped4", "turn")
+    learner = dqn.make_learner(cfg.dqn, env.num_actions, env.motors)
+    params = learner.init(jax.random.key(1), turn_states[:1]).params.online
+    loop = dataclasses.replace(cfg.loop, eval_mirror="mean", act_mirror=True)
+    act = jax.jit(training.behaviour(env, learner, loop))
+    key = jax.random.key(2)
+    sym = symmetry.symmetric_q(learner.q_values, _mirror("biped4"), "mean")
+    greedy = np.asarray(jnp.argmax(sym(params, turn_states), axis=-1))
+    np.testing.assert_array_equal(act(params, turn_states, key, 0.0), greedy)
+    alone = np.asarray(learner.greedy(params, turn_states))
+    assert (alone != greedy).any(), "a random network is not its own mirror image"
+    random = np.asarray(act(params, turn_states, key, 1.0))
+    assert (random != greedy).mean() > 0.9 and random.min() >= 0 and random.max() < 81
+    off = dataclasses.replace(loop, act_mirror=False)
+    assert training.behaviour(env, learner, off) is learner.act
+
+
 def test_mirror_needs_a_biped():
     cfg = _tiny(True)
     env = ChainEnv(4)
