@@ -235,17 +235,20 @@ def test_results_table_pools_seeds_with_their_intervals(capsys):
         _script("results_table").main(["--pool", str(seeds[0])])
 
 
-def test_results_table_reads_a_shipped_policys_evaluations_by_key(capsys):
-    figures = ROOT / "bipedrl" / "policies" / "biped6" / "turn" / "eval.json"
+def test_results_table_reads_a_policys_eval_json_by_key(capsys):
+    # The session-31 biped6/turn's figures, as it shipped them (its eval.json).
+    figures = ROOT / "docs" / "data" / "2026-12-20-cpu" / "session31-b6-turn-mean" / "eval.json"
     keys = ("eval_cpu", "eval_cpu_seed1", "eval_cpu_seed4")
     _script("results_table").main(["--evals", "--pool", *(f"{figures}:{k}" for k in keys)])
     lines = capsys.readouterr().out.strip().splitlines()
-    assert [line.split("|")[1].strip() for line in lines[2:5]] == [f"turn:{k}" for k in keys]
+    assert [line.split("|")[1].strip() for line in lines[2:5]] == [
+        f"session31-b6-turn-mean:{k}" for k in keys
+    ]
     # docs/results.md, "biped6 `sideways` and `turn` through a CPU generation": 4,200 episodes.
     assert lines[-1] == (
         "95 % intervals over 4200 episodes: success 91.6 % (90.7–92.4 %), falls 8.4 % (7.6–9.3 %)"
     )
-    missing = "no evaluation 'eval_gpu' in .*turn/eval.json; it has eval_cpu, eval_cpu_seed1, "
+    missing = "no evaluation 'eval_gpu' in .*turn-mean/eval.json; it has eval_cpu, eval_cpu_seed1, "
     with pytest.raises(SystemExit, match=missing):
         _script("results_table").main(["--evals", f"{figures}:eval_gpu"])
 
