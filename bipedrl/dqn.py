@@ -140,9 +140,9 @@ def explore(
     """
     key_explore, key_action = jax.random.split(key)
     batch_size = greedy_actions.shape[0]
-    random = jax.random.uniform(key_explore, (batch_size,)) < epsilon
+    take_random = jax.random.uniform(key_explore, (batch_size,)) < epsilon
     random_action = jax.random.randint(key_action, (batch_size,), 0, num_actions)
-    return jnp.where(random, random_action, greedy_actions).astype(jnp.int32)
+    return jnp.where(take_random, random_action, greedy_actions).astype(jnp.int32)
 
 
 class Learner(NamedTuple):
