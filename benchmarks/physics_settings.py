@@ -210,7 +210,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--variants",
         nargs="+",
         default=list(DEFAULT_VARIANTS),
-        help="'mjcf' or FIELD=INT[,FIELD=INT...] with FIELD substeps, iterations, ls_iterations",
+        help="'mjcf' or FIELD=VALUE[,FIELD=VALUE...] with FIELD a PhysicsOptions field "
+        "(substeps, iterations, ls_iterations, soles, torso_contacts, solver)",
     )
     p.add_argument(
         "--reference",

@@ -64,6 +64,10 @@ class RewardWeights:
 #: Values of ``PhysicsOptions.soles``: the MJCF's sphere soles, or each foot's box.
 SOLES: tuple[str, ...] = ("spheres", "box")
 
+#: Values of ``PhysicsOptions.solver``: the MJCF's (Newton for both shipped robots), or MuJoCo's
+#: Newton or conjugate-gradient constraint solver.
+SOLVERS: tuple[str, ...] = ("mjcf", "newton", "cg")
+
 
 @dataclasses.dataclass(frozen=True)
 class PhysicsOptions:
@@ -71,8 +75,8 @@ class PhysicsOptions:
 
     Every number's ``0`` keeps the MJCF's value (both shipped robots: ``timestep="0.02"``,
     i.e. 5 substeps, ``iterations="4"``, ``ls_iterations="6"``); ``soles="spheres"`` and
-    ``torso_contacts=True`` keep its contacts. Applied by :func:`bipedrl.robots.load`; the
-    solver (Newton) and integrator (implicitfast) stay the MJCF's.
+    ``torso_contacts=True`` keep its contacts and ``solver="mjcf"`` its solver (Newton).
+    Applied by :func:`bipedrl.robots.load`; the integrator (implicitfast) stays the MJCF's.
     ``benchmarks/physics_settings.py`` measures their effect on speed and stability.
 
     Attributes:
@@ -90,6 +94,9 @@ class PhysicsOptions:
             fall and halves the contacts the solver carries: each box-floor pair is four
             contact rows in MJX whether it touches or not. The fallen robot then sinks through
             the floor until its reset.
+        solver: the constraint solver, one of :data:`SOLVERS`: ``"mjcf"`` keeps the MJCF's,
+            ``"newton"`` or ``"cg"`` (conjugate gradient: cheaper iterations, more of them to
+            converge; ``iterations`` still bounds them).
     """
 
     substeps: int = 0
@@ -97,11 +104,13 @@ class PhysicsOptions:
     ls_iterations: int = 0
     soles: str = "spheres"
     torso_contacts: bool = True
+    solver: str = "mjcf"
 
     def __post_init__(self) -> None:
         for f in ("substeps", "iterations", "ls_iterations"):
             _validate.number(f"env.physics.{f}", getattr(self, f), low=0, high=1000, integer=True)
         _validate.choice("env.physics.soles", self.soles, SOLES)
+        _validate.choice("env.physics.solver", self.solver, SOLVERS)
         _validate.boolean("env.physics.torso_contacts", self.torso_contacts)
 
 

@@ -58,6 +58,12 @@ ROBOT_PARAMS: dict[str, RobotParams] = {
 #: Names of the shipped robots.
 ROBOTS: tuple[str, ...] = tuple(ROBOT_PARAMS)
 
+#: ``PhysicsOptions.solver`` -> MuJoCo's constraint solver.
+_SOLVERS: dict[str, mujoco.mjtSolver] = {
+    "newton": mujoco.mjtSolver.mjSOL_NEWTON,
+    "cg": mujoco.mjtSolver.mjSOL_CG,
+}
+
 
 def _assets_dir() -> pathlib.Path:
     installed = pathlib.Path(__file__).parent / "assets"
@@ -126,7 +132,8 @@ def load(name: str, physics: PhysicsOptions | None = None) -> RobotSpec:
         name: one of :data:`ROBOTS`.
         physics: a :class:`bipedrl.env_config.PhysicsOptions` whose non-zero fields replace the
             MJCF's ``timestep`` (as ``0.1 s / substeps``), ``iterations`` and
-            ``ls_iterations``, whose ``soles="box"`` moves each foot's floor contact from its
+            ``ls_iterations``, whose ``solver`` other than ``"mjcf"`` replaces its constraint
+            solver, whose ``soles="box"`` moves each foot's floor contact from its
             sole spheres to its box, and whose ``torso_contacts=False`` stops the torso
             colliding; ``None`` keeps the MJCF's.
 
@@ -178,6 +185,8 @@ def _load(name: str, physics: PhysicsOptions) -> RobotSpec:
         model.opt.iterations = physics.iterations
     if physics.ls_iterations:
         model.opt.ls_iterations = physics.ls_iterations
+    if physics.solver != "mjcf":
+        model.opt.solver = _SOLVERS[physics.solver]
     torso = _id(model, mujoco.mjtObj.mjOBJ_BODY, "torso", xml)
     feet = np.array(
         [_id(model, mujoco.mjtObj.mjOBJ_SITE, s, xml) for s in ("right_foot", "left_foot")]

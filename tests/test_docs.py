@@ -29,7 +29,14 @@ def test_attribute_docs_reads_google_style_sections():
     assert described["target_update"].endswith("after every update).")
     # A continuation line with a colon in it stays part of its field's description.
     physics = docs.attribute_docs(PhysicsOptions)
-    assert set(physics) == {"substeps", "iterations", "ls_iterations", "soles", "torso_contacts"}
+    assert set(physics) == {
+        "substeps",
+        "iterations",
+        "ls_iterations",
+        "soles",
+        "torso_contacts",
+        "solver",
+    }
     assert physics["torso_contacts"].endswith("until its reset.")
 
 

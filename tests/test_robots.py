@@ -124,6 +124,18 @@ def test_bad_soles_name_the_field_and_the_choices() -> None:
         PhysicsOptions(soles="boxes")
 
 
+@pytest.mark.parametrize("robot", robots.ROBOTS)
+def test_solver_option_replaces_the_mjcf_solver(robot: str) -> None:
+    assert robots.load(robot).model.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON, "the MJCF's"
+    assert robots.load(robot, PhysicsOptions(solver="newton")).model.opt.solver == (
+        mujoco.mjtSolver.mjSOL_NEWTON
+    )
+    cg = robots.load(robot, parse_physics("solver=cg,iterations=8"))
+    assert cg.model.opt.solver == mujoco.mjtSolver.mjSOL_CG and cg.model.opt.iterations == 8
+    with pytest.raises(ValueError, match=r"env\.physics\.solver='pgs'.*'mjcf', 'newton', 'cg'"):
+        PhysicsOptions(solver="pgs")
+
+
 @pytest.mark.parametrize("field", ["substeps", "iterations", "ls_iterations"])
 @pytest.mark.parametrize("value", [-1, 2.0, True, 1001])
 def test_bad_physics_options_name_the_field(field: str, value: object) -> None:
