@@ -41,6 +41,7 @@ from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 
 from bipedrl import gaits, reference, robots
@@ -161,6 +162,7 @@ def measure(
         "timestep_s": float(opt.timestep),
         "iterations": int(opt.iterations),
         "ls_iterations": int(opt.ls_iterations),
+        "solver": mujoco.mjtSolver(int(opt.solver)).name.removeprefix("mjSOL_").lower(),
         "soles": physics.soles,
         "torso_contacts": physics.torso_contacts,
         "num_envs": args.envs,
