@@ -137,7 +137,7 @@ def test_bench_mjx_refuses_to_time_nothing():
 
 def test_physics_settings_quick_measures_each_variant_against_the_reference(tmp_path, monkeypatch):
     out = tmp_path / "physics.json"
-    coarse = "substeps=2,iterations=1,ls_iterations=2"
+    coarse = "substeps=2,iterations=1,ls_iterations=2,solver=cg"
     module = _script("physics_settings")
     # The random-target timing is bench.bench_mjx (its physics overrides are tested through
     # `bipedrl bench --physics`); here, that each variant passes its own physics and keeps
@@ -157,10 +157,12 @@ def test_physics_settings_quick_measures_each_variant_against_the_reference(tmp_
     ref, row = result["rows"]
     assert (ref["variant"], row["variant"]) == ("mjcf", coarse), "the reference runs first"
     settings = [
-        tuple(r[k] for k in ("substeps", "timestep_s", "iterations", "ls_iterations"))
+        tuple(r[k] for k in ("substeps", "timestep_s", "iterations", "ls_iterations", "solver"))
         for r in (ref, row)
     ]
-    assert settings == [(5, 0.02, 4, 6), (2, 0.05, 1, 2)], "the MJCF's, then the override"
+    assert settings == [(5, 0.02, 4, 6, "newton"), (2, 0.05, 1, 2, "cg")], (
+        "the MJCF's, then the override"
+    )
     for r in (ref, row):
         assert r["num_envs"] == 4 and r["gait_actions"] == 5
         assert r["gait_control_steps_per_s"] > 0 and r["gait_compile_s"] > 0
