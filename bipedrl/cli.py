@@ -69,6 +69,12 @@ def _policy_arguments(
         help="uniform noise on the standing joint angles at reset, radians (default: the "
         "policy's env.reset_noise)",
     )
+    p.add_argument(
+        "--hold-steps",
+        type=int,
+        help="consecutive stable actions on the goal that make a success, 1 to 31 (default: "
+        "the policy's env.goal_hold_steps; the paper's 20)",
+    )
     p.add_argument("--seed", type=int, default=0, help=f"{seed_help} (default: %(default)s)")
 
 
@@ -287,7 +293,7 @@ def _train(args: argparse.Namespace) -> int:
 
 def _policy_and_env(args: argparse.Namespace) -> tuple[Policy, BipedEnv]:
     """The policy named on the command line and its environment (``--task``, ``--goals``,
-    ``--physics``, ``--push-speed``, ``--reset-noise``)."""
+    ``--physics``, ``--push-speed``, ``--reset-noise``, ``--hold-steps``)."""
     from bipedrl import policy, training
     from bipedrl.env_config import parse_physics
 
@@ -307,8 +313,12 @@ def _policy_and_env(args: argparse.Namespace) -> tuple[Policy, BipedEnv]:
     else:  # the policy's own stage: training.stage_env gives it the goals it trained on
         env_cfg = cfg.env
     env_cfg = dataclasses.replace(env_cfg, physics=physics or cfg.env.physics)
-    for flag, field in (("--push-speed", "push_speed"), ("--reset-noise", "reset_noise")):
-        value = getattr(args, field)
+    for flag, field in (
+        ("--push-speed", "push_speed"),
+        ("--reset-noise", "reset_noise"),
+        ("--hold-steps", "goal_hold_steps"),
+    ):
+        value = getattr(args, flag[2:].replace("-", "_"))
         if value is not None:
             try:
                 env_cfg = dataclasses.replace(env_cfg, **{field: value})
@@ -391,6 +401,7 @@ def _eval(args: argparse.Namespace) -> int:
         "physics": dataclasses.asdict(env.cfg.physics),
         "push_speed": env.cfg.push_speed,
         "reset_noise": env.cfg.reset_noise,
+        "goal_hold_steps": env.cfg.goal_hold_steps,
         **figures,
     }
     figures["episodes"] = int(figures["episodes"])

@@ -224,6 +224,7 @@ class BipedEnv(Env):
             "energy_j": energy,
             "fall": fallen.astype(jnp.float32),
             "success": success.astype(jnp.float32),
+            "on_goal": on_goal.astype(jnp.float32),
             "timeout": (timeout & ~success & ~fallen).astype(jnp.float32),
             "nonfinite": m["nonfinite"].astype(jnp.float32),
         }
@@ -246,6 +247,7 @@ class BipedEnv(Env):
         "energy_j",
         "fall",
         "success",
+        "on_goal",
         "timeout",
         "nonfinite",
     )

@@ -58,6 +58,8 @@ def make_evaluator(
     Returns metrics (scalars unless noted): ``score``, ``success_rate``, ``fall_rate``,
     ``timeout_rate``, ``mean_steps_to_goal`` (over successful episodes; 0 when none),
     ``mean_steps_to_fall`` (actions before the fall, over the episodes that fell; 0 when none),
+    ``fall_after_goal_rate`` (the episodes that fell after standing stable on the goal for at
+    least one action, where the environment reports ``on_goal``; a part of ``fall_rate``),
     ``energy_per_episode_j``, ``distance_m`` (mean straight-line travel of the torso, where
     the environment reports it), ``q_mean`` (mean greedy Q of the actions taken),
     ``episodes``, and ``success_by_goal`` ``(G,)``.
@@ -93,6 +95,7 @@ def make_evaluator(
             "timeout": zeros,
             "energy": zeros,
             "q_sum": zeros,
+            "reached": zeros,
             "end_xy": start,
         }
 
@@ -120,6 +123,7 @@ def make_evaluator(
                 "timeout": jnp.where(ended, metric("timeout"), c["timeout"]),
                 "energy": c["energy"] + live * metric("energy_j"),
                 "q_sum": c["q_sum"] + live * q_taken,
+                "reached": jnp.maximum(c["reached"], live * metric("on_goal")),
                 "end_xy": jnp.where(active[:, None], xy, c["end_xy"]),
             }
 
@@ -135,6 +139,7 @@ def make_evaluator(
             "mean_steps_to_goal": jnp.sum(c["steps"] * success) / jnp.maximum(wins, 1.0),
             "mean_steps_to_fall": jnp.sum(c["steps"] * c["fall"])
             / jnp.maximum(jnp.sum(c["fall"]), 1.0),
+            "fall_after_goal_rate": jnp.mean(c["fall"] * c["reached"]),
             "energy_per_episode_j": jnp.mean(c["energy"]),
             "distance_m": jnp.mean(jnp.linalg.norm(c["end_xy"] - start, axis=-1)),
             "q_mean": jnp.sum(c["q_sum"]) / jnp.maximum(jnp.sum(c["steps"]), 1.0),

@@ -81,15 +81,17 @@ def test_eval_prints_the_figures_as_json(tiny_run, capsys):
 def test_eval_mirror_and_physics_are_recorded_and_checked(tiny_run, capsys):
     capsys.readouterr()
     argv = ["eval", str(tiny_run), "--episodes", "1", "--mirror", "max", "--json"]
-    env_flags = ["--push-speed", "0.25", "--reset-noise", "0.04"]
+    env_flags = ["--push-speed", "0.25", "--reset-noise", "0.04", "--hold-steps", "25"]
     assert cli.main([*argv, "--physics", "torso_contacts=0,ls_iterations=2", *env_flags]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["mirror"] == "max"
     assert out["physics"]["torso_contacts"] is False and out["physics"]["ls_iterations"] == 2
     assert out["push_speed"] == 0.25 and out["reset_noise"] == 0.04
+    assert out["goal_hold_steps"] == 25
     trained = json.loads((tiny_run / "config.json").read_text())["env"]
     assert trained["physics"]["torso_contacts"] is True, "not the physics asked"
     assert (trained["push_speed"], trained["reset_noise"]) == (0.0, 0.02)
+    assert trained["goal_hold_steps"] == 20
     with pytest.raises(SystemExit) as e:
         cli.main(["eval", str(tiny_run), "--mirror", "sideways"])
     assert e.value.code == 2
@@ -150,6 +152,7 @@ def test_plot_writes_a_png(tiny_run, tmp_path):
         (["eval", "biped4/front", "--physics", "soles=round"], "--physics"),
         (["eval", "biped4/front", "--push-speed", "-1"], "--push-speed: env.push_speed"),
         (["eval", "biped4/front", "--reset-noise", "0.9"], "--reset-noise: env.reset_noise"),
+        (["eval", "biped4/front", "--hold-steps", "32"], "--hold-steps: env.goal_hold_steps"),
     ],
 )
 def test_bad_input_exits_non_zero_with_a_clear_message(argv, message, capsys, tmp_path):

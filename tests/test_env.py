@@ -97,6 +97,8 @@ def test_timeout_is_a_truncation_and_falls_and_goals_are_terminations(compiled4)
     np.testing.assert_array_equal(won.info["truncation"], 0.0)
     np.testing.assert_array_equal(won.reward, 1.0)
     np.testing.assert_array_equal(won.metrics["success"], 1.0)
+    np.testing.assert_array_equal(won.metrics["on_goal"], 1.0)
+    np.testing.assert_array_equal(late.metrics["on_goal"], 0.0)
 
     qpos = (
         state.pipeline_state.qpos.at[:, 2]
@@ -108,6 +110,7 @@ def test_timeout_is_a_truncation_and_falls_and_goals_are_terminations(compiled4)
     fell = compiled4.step(lying, hold)
     np.testing.assert_array_equal(fell.done, 1.0)
     np.testing.assert_array_equal(fell.metrics["fall"], 1.0)
+    np.testing.assert_array_equal(fell.metrics["on_goal"], 0.0)
     np.testing.assert_array_equal(fell.info["truncation"], 0.0)
     np.testing.assert_array_equal(fell.reward, -1.0)
 

@@ -16,7 +16,7 @@ from bipedrl.env import make_env
 from bipedrl.policy import POLICY_FILE, export_policy
 from bipedrl.runlog import RunLogger
 
-from .toy_env import ChainEnv
+from .toy_env import ChainEnv, GoalOutcomeEnv
 
 CHAIN = 8
 
@@ -475,6 +475,17 @@ def test_evaluator_counts_every_goal():
     assert float(out["episodes"]) == 3
     total = float(out["success_rate"] + out["fall_rate"] + out["timeout_rate"])
     assert total == pytest.approx(1.0)
+
+
+def test_evaluator_tells_falls_on_the_goal_from_falls_before_it():
+    env = GoalOutcomeEnv()
+    evaluator = jax.jit(evaluate.make_evaluator(env, lambda p, obs: obs @ p, 4))
+    out = jax.device_get(evaluator(jnp.ones((1, env.num_actions)), jax.random.PRNGKey(0)))
+    assert float(out["episodes"]) == 12
+    assert float(out["fall_rate"]) == pytest.approx(2 / 3)
+    assert float(out["fall_after_goal_rate"]) == pytest.approx(1 / 3), "goal 0's falls alone"
+    assert float(out["success_rate"]) == pytest.approx(1 / 3)
+    np.testing.assert_allclose(out["success_by_goal"], [0.0, 0.0, 1.0])
 
 
 @pytest.mark.parametrize(

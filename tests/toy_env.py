@@ -65,3 +65,52 @@ class ChainEnv(Env):
             metrics={"success": f(goal), "fall": jnp.zeros((), jnp.float32), "timeout": f(timeout)},
             info={"pos": pos, "t": t, "truncation": f(timeout)},
         )
+
+
+class GoalOutcomeEnv(Env):
+    """Three goals whose episodes end at the second action, whatever the actions: goal 0 stands
+    on its goal at the first action and falls at the second, goal 1 falls without reaching it,
+    goal 2 stands on it and succeeds. For the evaluator's accounting of where falls come."""
+
+    num_goals = 3
+    num_actions = 2
+    episode_length = 5
+
+    @property
+    def observation_size(self) -> int:
+        return 1
+
+    @property
+    def action_size(self) -> int:
+        return 1
+
+    @property
+    def backend(self) -> str:
+        return "toy"
+
+    def reset(self, rng: jax.Array) -> State:
+        return self.reset_with_goal(rng, jnp.int32(0))
+
+    def reset_with_goal(self, rng: jax.Array, goal: jax.Array) -> State:
+        del rng
+        zero = jnp.zeros((), jnp.float32)
+        metrics = {"success": zero, "fall": zero, "timeout": zero, "on_goal": zero}
+        info = {"goal": goal, "t": jnp.int32(0), "truncation": zero}
+        return State(None, jnp.zeros((1,), jnp.float32), zero, zero, metrics, info)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        del action
+        goal, t = state.info["goal"], state.info["t"] + 1
+        f = lambda b: jnp.asarray(b).astype(jnp.float32)  # noqa: E731
+        end = t >= 2
+        metrics = {
+            "success": f(end & (goal == 2)),
+            "fall": f(end & (goal != 2)),
+            "timeout": f(False),
+            "on_goal": f((t == 1) & (goal != 1) | (end & (goal == 2))),
+        }
+        return state.replace(
+            done=f(end),
+            metrics=metrics,
+            info={"goal": goal, "t": t, "truncation": f(False)},
+        )
