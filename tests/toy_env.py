@@ -10,7 +10,19 @@ import jax.numpy as jnp
 from brax.envs.base import Env, State
 
 
-class ChainEnv(Env):
+class ToyEnv(Env):
+    """What the toy environments share: one discrete action index per step, no physics."""
+
+    @property
+    def action_size(self) -> int:
+        return 1
+
+    @property
+    def backend(self) -> str:
+        return "toy"
+
+
+class ChainEnv(ToyEnv):
     """The chain; ``num_actions`` actions, of which only 0 (left) and 1 (right) move."""
 
     def __init__(
@@ -28,14 +40,6 @@ class ChainEnv(Env):
     @property
     def observation_size(self) -> int:
         return self.length + 1
-
-    @property
-    def action_size(self) -> int:
-        return 1
-
-    @property
-    def backend(self) -> str:
-        return "toy"
 
     def _obs(self, pos: jax.Array, t: jax.Array) -> jax.Array:
         return jnp.concatenate(
@@ -67,7 +71,7 @@ class ChainEnv(Env):
         )
 
 
-class GoalOutcomeEnv(Env):
+class GoalOutcomeEnv(ToyEnv):
     """Three goals whose episodes end at the second action, whatever the actions: goal 0 stands
     on its goal at the first action and falls at the second, goal 1 falls without reaching it,
     goal 2 stands on it and succeeds. For the evaluator's accounting of where falls come."""
@@ -79,14 +83,6 @@ class GoalOutcomeEnv(Env):
     @property
     def observation_size(self) -> int:
         return 1
-
-    @property
-    def action_size(self) -> int:
-        return 1
-
-    @property
-    def backend(self) -> str:
-        return "toy"
 
     def reset(self, rng: jax.Array) -> State:
         return self.reset_with_goal(rng, jnp.int32(0))
