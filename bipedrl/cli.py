@@ -29,7 +29,7 @@ def _policy_arguments(
     p: argparse.ArgumentParser, tasks: Sequence[str], episodes: int, seed_help: str
 ) -> None:
     """The options of the commands that run a policy (``eval``, ``render``)."""
-    from bipedrl.config import Q_RULES
+    from bipedrl.config import Q_RULES, STAND_RULES
 
     p.add_argument("policy", help="run directory, or a shipped policy such as biped4/front")
     p.add_argument("--task", choices=tasks, help="task (default: the policy's own)")
@@ -50,6 +50,13 @@ def _policy_arguments(
         "two views' action values, or right / left: act as the mirror image whenever the goal "
         "is on the other side; off: the network alone (default: the policy's own: its "
         "policy.json, else its run's loop.eval_mirror)",
+    )
+    p.add_argument(
+        "--stand",
+        choices=STAND_RULES,
+        help="what it does once it stands on its goal: hold, every motor's target held while "
+        "both soles are down; off: the network's actions (default: the policy's own, from "
+        "its policy.json, else off)",
     )
     p.add_argument(
         "--physics",
@@ -199,6 +206,11 @@ def _parser() -> argparse.ArgumentParser:
         choices=config_lib.Q_RULES,
         help="the rule the policy acts by (default: the run's own)",
     )
+    x.add_argument(
+        "--stand",
+        choices=config_lib.STAND_RULES,
+        help="what the policy does once it stands on its goal (default: the run's own)",
+    )
     x.add_argument("--stage", type=int, help="which stage's best (default: the last with one)")
     x.add_argument(
         "--figures",
@@ -332,7 +344,8 @@ def _policy_and_env(args: argparse.Namespace) -> tuple[Policy, BipedEnv]:
             "pass --task custom to reach these goals"
         )
     pol.check_env(env)
-    return dataclasses.replace(pol, mirror=args.mirror or pol.mirror), env
+    rules = {"mirror": args.mirror or pol.mirror, "stand": args.stand or pol.stand}
+    return dataclasses.replace(pol, **rules), env
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -396,6 +409,7 @@ def _eval(args: argparse.Namespace) -> int:
         "task": env.cfg.task,
         "goals": goals,
         "mirror": pol.mirror,
+        "stand": pol.stand,
         "networks": pol.networks,
         "seed": args.seed,
         "physics": dataclasses.asdict(env.cfg.physics),
@@ -429,7 +443,13 @@ def _export(args: argparse.Namespace) -> int:
             raise ValueError(f"--figures {args.figures}: must hold a JSON object")
     try:
         dest = policy.export_policy(
-            args.run, args.dest, figures, args.stage, args.mirror, members=args.member
+            args.run,
+            args.dest,
+            figures,
+            args.stage,
+            args.mirror,
+            members=args.member,
+            stand=args.stand,
         )
     except FileExistsError as e:
         raise ValueError(str(e)) from None

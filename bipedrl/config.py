@@ -27,6 +27,10 @@ from bipedrl.networks import HEADS
 #: image's: not at all (``off``), their ``mean`` or ``max``, or by the goal's side
 #: (``right``, ``left``).
 Q_RULES = ("off", "mean", "max", "right", "left")
+#: What a policy does once it stands on its goal (:func:`bipedrl.policy.stand_q`): ``off``,
+#: the network's actions throughout; ``hold``, the action that holds every motor's target
+#: whenever the goal counter is running and both soles are on the ground.
+STAND_RULES = ("off", "hold")
 
 LOSSES: tuple[str, ...] = ("huber", "mse")
 TARGET_UPDATES: tuple[str, ...] = ("hard", "polyak")

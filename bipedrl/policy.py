@@ -8,13 +8,13 @@ import operator
 import pathlib
 import shutil
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from bipedrl import _validate, checkpoint, dqn, evaluate, symmetry
-from bipedrl.config import Q_RULES, TrainConfig
+from bipedrl import _validate, actions, checkpoint, dqn, encoding, evaluate, symmetry
+from bipedrl.config import Q_RULES, STAND_RULES, TrainConfig
 
 #: Shipped policies live in ``bipedrl/policies/<robot>/<task>/`` (each a run directory).
 POLICIES_DIR = pathlib.Path(__file__).parent / "policies"
@@ -23,8 +23,49 @@ POLICIES_DIR = pathlib.Path(__file__).parent / "policies"
 #: :data:`bipedrl.config.Q_RULES` the policy acts by when loaded (absent: the run's
 #: ``loop.eval_mirror``, the rule its best parameters were chosen by), and optionally
 #: ``"ensemble": [DIR, ...]``: further policy folders (paths relative to this one) whose
-#: networks' action values are averaged with the folder's own (:func:`ensemble_q`).
+#: networks' action values are averaged with the folder's own (:func:`ensemble_q`), and
+#: ``"stand": RULE``, a rule of :data:`STAND_RULES` (absent: ``off``).
 POLICY_FILE = "policy.json"
+
+
+def stand_q(q_values: evaluate.QFunction, motors: int, rule: str) -> evaluate.QFunction:
+    """``q_values`` under a rule of :data:`STAND_RULES` for the actions taken on the goal.
+
+    Under ``hold``, a state whose ``goal_counter_state`` is not zero (the robot has stood
+    stable on its goal for at least one action) and whose ``feet_z_flag`` bits are both zero
+    (neither sole lifted) keeps the value of the hold action (:func:`bipedrl.actions.hold`)
+    and gives every other action ``-inf``, so the greedy policy stops where it stands
+    instead of walking on while the counter runs; with a sole in the air the network acts,
+    to put it down. It reads the paper's flags, which begin the binary and the rich
+    observation alike.
+
+    Args:
+        q_values: ``(params, obs (B, D)) -> (B, 3**motors)``.
+        motors: the robot's motors (at least 1 for ``hold``).
+        rule: one of :data:`STAND_RULES`.
+
+    Returns:
+        ``(params, obs (B, D)) -> (B, 3**motors)``; ``q_values`` itself for ``off``.
+
+    Raises:
+        ValueError: an unknown rule, or ``hold`` for an environment without motors.
+    """
+    _validate.choice("stand rule", rule, STAND_RULES)
+    if rule == "off":
+        return q_values
+    if motors < 1:
+        raise ValueError(f"stand rule {rule!r} needs a robot's flags; this policy has no motors")
+    fields = encoding.offsets(motors)
+    (c0, c1), (f0, f1) = fields["goal_counter_state"], fields["feet_z_flag"]
+    hold = actions.hold(motors)
+
+    def q(params: Any, obs: jax.Array) -> jax.Array:
+        values = q_values(params, obs)
+        standing = jnp.any(obs[:, c0:c1] > 0, axis=-1) & jnp.all(obs[:, f0:f1] == 0, axis=-1)
+        barred = standing[:, None] & (jnp.arange(values.shape[-1]) != hold)
+        return jnp.where(barred, -jnp.inf, values)
+
+    return q
 
 
 def ensemble_q(q_values: evaluate.QFunction) -> evaluate.QFunction:
@@ -66,6 +107,8 @@ class Policy:
             (the view that puts the goal on that side).
         networks: networks whose action values are averaged (:func:`ensemble_q`); 1 for
             one network. The mirror rule applies to the average.
+        stand: what it does once it stands on its goal (:data:`STAND_RULES`,
+            :func:`stand_q`), after the mirror rule.
     """
 
     params: Any
@@ -78,10 +121,12 @@ class Policy:
     meta: dict[str, Any]
     mirror: str = "off"
     networks: int = 1
+    stand: str = "off"
 
     def __post_init__(self) -> None:
         _validate.choice("mirror", self.mirror, Q_RULES)
         _validate.number("networks", self.networks, low=1, integer=True)
+        _validate.choice("stand", self.stand, STAND_RULES)
 
     @property
     def robot(self) -> str:
@@ -109,17 +154,18 @@ class Policy:
             )
 
     def q_function(self) -> evaluate.QFunction:
-        """``(params, obs (B, D)) -> (B, num_actions)`` joint-action values, mirror included."""
+        """``(params, obs (B, D)) -> (B, num_actions)`` joint-action values, mirror and stand
+        rules included."""
         learner = dqn.make_learner(self.config.dqn, self.num_actions, self.motors)
         q = learner.q_values if self.networks == 1 else ensemble_q(learner.q_values)
-        if self.mirror == "off":
-            return q
-        return symmetry.symmetric_q(q, symmetry.robot_mirror(self.robot), self.mirror)
+        if self.mirror != "off":
+            q = symmetry.symmetric_q(q, symmetry.robot_mirror(self.robot), self.mirror)
+        return stand_q(q, self.motors, self.stand)
 
     def __call__(self, obs: jax.Array) -> jax.Array:
         obs = jnp.asarray(obs)
         batch = obs[None] if obs.ndim == 1 else obs
-        if self.mirror == "off" and self.networks == 1:
+        if self.mirror == "off" and self.networks == 1 and self.stand == "off":
             learner = dqn.make_learner(self.config.dqn, self.num_actions, self.motors)
             actions = learner.greedy(self.params, batch)
         else:
@@ -154,37 +200,47 @@ def write_env_spec(run_dir: pathlib.Path, env: Any) -> None:
     (pathlib.Path(run_dir) / "env.json").write_text(json.dumps(spec))
 
 
-def _read_policy_file(run_dir: pathlib.Path, default: str) -> tuple[str, tuple[pathlib.Path, ...]]:
-    """The mirror rule and ensemble members of ``run_dir``'s :data:`POLICY_FILE`.
+class PolicyFile(NamedTuple):
+    """What a :data:`POLICY_FILE` says: the mirror rule, the ensemble's other members (their
+    folders; empty for one network) and the stand rule."""
+
+    mirror: str
+    members: tuple[pathlib.Path, ...]
+    stand: str
+
+
+def _read_policy_file(run_dir: pathlib.Path, default: str) -> PolicyFile:
+    """The rules and ensemble members of ``run_dir``'s :data:`POLICY_FILE`.
 
     Args:
         run_dir: a run directory or policy folder.
-        default: the rule where the file names none (or there is no file).
+        default: the mirror rule where the file names none (or there is no file).
 
     Returns:
-        ``(rule, members)``: the members' folders (``run_dir`` joined with each path of
-        ``"ensemble"``; empty for one network).
+        The members are ``run_dir`` joined with each path of ``"ensemble"``.
 
     Raises:
-        CheckpointError: the file is not JSON of the form ``{"mirror": RULE}`` or
-            ``{"mirror": RULE, "ensemble": [DIR, ...]}`` (a non-empty list of relative paths),
-            naming the allowed rules.
+        CheckpointError: the file is not JSON of the form ``{"mirror": RULE}`` with optionally
+            ``"ensemble": [DIR, ...]`` (a non-empty list of relative paths) and
+            ``"stand": RULE``, naming the allowed rules.
     """
     path = run_dir / POLICY_FILE
     if not path.is_file():
-        return default, ()
+        return PolicyFile(default, (), "off")
     try:
         spec = json.loads(path.read_text())
     except ValueError as e:
         raise checkpoint.CheckpointError(f"{path}: not JSON ({e})") from e
     if (
         not isinstance(spec, dict)
-        or not {"mirror"} <= set(spec) <= {"mirror", "ensemble"}
+        or not {"mirror"} <= set(spec) <= {"mirror", "ensemble", "stand"}
         or spec["mirror"] not in Q_RULES
+        or spec.get("stand", "off") not in STAND_RULES
     ):
         raise checkpoint.CheckpointError(
             f'{path}: must be {{"mirror": RULE}} with RULE one of {", ".join(Q_RULES)}, and '
-            f'optionally "ensemble": [DIR, ...]; got {spec!r}'
+            f'optionally "ensemble": [DIR, ...] and "stand": one of {", ".join(STAND_RULES)}; '
+            f"got {spec!r}"
         )
     members = spec.get("ensemble", [])
     if "ensemble" in spec and not (
@@ -196,7 +252,7 @@ def _read_policy_file(run_dir: pathlib.Path, default: str) -> tuple[str, tuple[p
             f'{path}: "ensemble" must be a non-empty list of folders relative to {run_dir}; '
             f"got {members!r}"
         )
-    return spec["mirror"], tuple(run_dir / m for m in members)
+    return PolicyFile(spec["mirror"], tuple(run_dir / m for m in members), spec.get("stand", "off"))
 
 
 #: The config fields two runs' networks share where one stands in for the other: a teacher's
@@ -254,7 +310,8 @@ def load_policy(
 ) -> Policy:
     """The best evaluated parameters of a run as a stand-alone :class:`Policy`, acting by the
     mirror rule of its :data:`POLICY_FILE`, else the one its evaluations chose it by
-    (``loop.eval_mirror``); with the file's ``"ensemble"``, the members' networks too.
+    (``loop.eval_mirror``), and by the file's stand rule (else ``off``); with the file's
+    ``"ensemble"``, the members' networks too.
 
     Args:
         name_or_dir: a run directory, or a shipped policy's name such as ``"biped4/front"``.
@@ -278,7 +335,7 @@ def load_policy(
         spec = {k: int(spec[k]) for k in ("num_actions", "motors", "observation_size")}
     except (ValueError, KeyError, TypeError) as e:
         raise checkpoint.CheckpointError(f"{spec_path}: not a valid env spec ({e!r})") from e
-    mirror, members = _read_policy_file(run_dir, cfg.loop.eval_mirror)
+    mirror, members, stand = _read_policy_file(run_dir, cfg.loop.eval_mirror)
     plan = cfg.stage_plan()
     indices = [stage] if stage is not None else list(range(len(plan)))[::-1]
     learner = dqn.make_learner(cfg.dqn, spec["num_actions"], spec["motors"])
@@ -308,6 +365,7 @@ def load_policy(
             observation_size=spec["observation_size"],
             meta=meta,
             mirror=mirror,
+            stand=stand,
         )
         if members and ensemble:
             policy = _with_members(policy, members, run_dir)
@@ -324,12 +382,14 @@ def export_policy(
     stage: int | None = None,
     mirror: str | None = None,
     members: Sequence[pathlib.Path | str] = (),
+    stand: str | None = None,
 ) -> pathlib.Path:
     """Copy a run's best parameters, with what loads them, into a small policy folder.
 
     ``dest`` gets ``config.json``, ``env.json``, the stage's ``best/`` checkpoint, where given
     ``eval.json`` (evaluation figures), and :data:`POLICY_FILE` where the rule it acts by is
-    not its config's ``loop.eval_mirror`` or there are ``members``; :func:`load_policy` reads
+    not its config's ``loop.eval_mirror``, there are ``members`` or a stand rule other than
+    ``off``; :func:`load_policy` reads
     it like a run directory. Shipped policies are exported into ``POLICIES_DIR/<robot>/<task>``.
 
     Args:
@@ -342,6 +402,8 @@ def export_policy(
         members: further run directories (or policy folders) whose best networks join an
             ensemble with ``run_dir``'s: each is exported into ``dest/members/<k>`` and the
             policy averages the action values of all of them (:func:`ensemble_q`).
+        stand: the rule of :data:`STAND_RULES` it acts by on its goal (default: the run's
+            own, as :func:`load_policy` finds it).
 
     Returns:
         ``dest``.
@@ -350,15 +412,19 @@ def export_policy(
         CheckpointError: no loadable best checkpoint in ``run_dir`` or a member, or a member
             of another robot, observation, network or task (nothing is left at ``dest``).
         FileExistsError: ``dest`` exists.
-        ValueError: ``mirror`` is not one of the rules, or ``run_dir`` is itself an ensemble.
+        ValueError: ``mirror`` or ``stand`` is not one of its rules, or ``run_dir`` is itself
+            an ensemble.
     """
     if mirror is not None:
         _validate.choice("mirror", mirror, Q_RULES)
+    if stand is not None:
+        _validate.choice("stand", stand, STAND_RULES)
     run_dir, dest = pathlib.Path(run_dir), pathlib.Path(dest)
     pol = load_policy(run_dir, stage=stage)
     if pol.networks > 1:
         raise ValueError(f"{run_dir}: an ensemble of {pol.networks} networks; export its members")
     rule = pol.mirror if mirror is None else mirror
+    on_goal = pol.stand if stand is None else stand
     if dest.exists():
         raise FileExistsError(f"{dest}: exists; export into a new folder")
     source = checkpoint.stage_dir(run_dir, pol.stage, pol.task)
@@ -374,12 +440,12 @@ def export_policy(
         ensemble = [f"members/{k}" for k in range(1, len(members) + 1)]
         for member, folder in zip(members, ensemble, strict=True):
             export_policy(member, tmp / folder)
-        if ensemble:
-            spec = {"mirror": rule, "ensemble": ensemble}
+        spec = {"mirror": rule, "ensemble": ensemble, "stand": on_goal}
+        spec = {k: v for k, v in spec.items() if v and (k, v) != ("stand", "off")}
+        if len(spec) > 1 or rule != pol.config.loop.eval_mirror:
             (tmp / POLICY_FILE).write_text(json.dumps(spec) + "\n")
+        if ensemble:
             load_policy(tmp)  # the members fit the folder's network
-        elif rule != pol.config.loop.eval_mirror:
-            (tmp / POLICY_FILE).write_text(json.dumps({"mirror": rule}) + "\n")
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

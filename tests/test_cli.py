@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 
@@ -75,6 +76,7 @@ def test_eval_prints_the_figures_as_json(tiny_run, capsys):
     assert out["robot"] == "biped4"
     assert out["mirror"] == "mean", "the rule its training evaluations chose it by"
     assert out["networks"] == 1 and out["seed"] == 0
+    assert out["stand"] == "off", "no policy.json: the network's actions on the goal too"
     assert TRAINED_RULES == ["mean"], "training evaluated by loop.eval_mirror"
 
 
@@ -134,6 +136,30 @@ def test_eval_acts_by_the_exported_mirror_rule_unless_told_otherwise(tiny_run, t
     assert cli.main(["eval", str(dest), "--episodes", "1"]) == 2
     err = capsys.readouterr().err
     assert POLICY_FILE in err and "off, mean, max, right, left" in err and "both" in err
+
+
+def test_the_stand_rule_is_exported_loaded_and_overridden(tiny_run, tmp_path, capsys):
+    from bipedrl import actions, encoding
+    from bipedrl.checkpoint import CheckpointError
+    from bipedrl.policy import POLICY_FILE, load_policy
+
+    dest = tmp_path / "stand"
+    assert cli.main(["export", str(tiny_run), str(dest), "--stand", "hold"]) == 0
+    assert json.loads((dest / POLICY_FILE).read_text()) == {"mirror": "mean", "stand": "hold"}
+    pol = load_policy(dest)
+    assert (pol.stand, pol.mirror) == ("hold", "mean")
+    obs = np.zeros((2, pol.observation_size), np.float32)
+    last_bit = encoding.offsets(pol.motors)["goal_counter_state"][1] - 1
+    obs[1, last_bit] = 1.0  # one action stable on the goal, both soles down
+    assert int(pol(obs)[1]) == actions.hold(pol.motors), "Policy.__call__ applies it"
+    capsys.readouterr()
+    assert cli.main(["eval", str(dest), "--episodes", "1", "--json", "--stand", "off"]) == 0
+    assert json.loads(capsys.readouterr().out)["stand"] == "off", "the flag overrides the file"
+    (dest / POLICY_FILE).write_text('{"mirror": "off", "stand": "sit"}')
+    with pytest.raises(CheckpointError, match=r'"stand": one of off, hold.*sit'):
+        load_policy(dest)
+    with pytest.raises(ValueError, match="stand='sit' is not allowed"):
+        dataclasses.replace(pol, stand="sit")
 
 
 def test_plot_writes_a_png(tiny_run, tmp_path):
