@@ -10,8 +10,9 @@ time to that chunk.
 With ``--evals``, each argument is a ``bipedrl eval --json`` file instead (or ``FILE:KEY``, the
 evaluation under KEY of a JSON file such as a shipped policy's ``eval.json``), and each row its
 figures to a tenth of a percent (the differences between mirror rules are a few episodes):
-file, mirror rule, episodes, success, falls, timeouts, score, steps to goal, energy per metre
-walked and cost of transport. ``--pool`` adds a row of all of them together (one policy, one
+file, mirror rule (with ``, stand RULE`` where its stand rule is not ``off``), episodes,
+success, falls, timeouts, score, steps to goal, energy per metre walked and cost of
+transport. ``--pool`` adds a row of all of them together (one policy, one
 task, several seeds) and the 95 % Wilson intervals of its success and fall rates.
 
     python benchmarks/results_table.py OUT/b4_front_abs OUT/b6_front_abs=other.eval.json
@@ -150,9 +151,15 @@ def read_eval(name: str) -> tuple[str, dict]:
     return f"{path.parent.name}:{key}", ev[key]
 
 
+def rules(ev: dict) -> str:
+    """The rules an evaluation acted by: ``"mean"``, or ``"off, stand hold"``."""
+    stand = ev.get("stand", "off")
+    return ev.get("mirror", "off") + ("" if stand == "off" else f", stand {stand}")
+
+
 def eval_row(label: str, ev: dict, mass_kg: float) -> str:
     """One ``--evals`` markdown row of an evaluation JSON."""
-    cells = [label, ev.get("mirror", "off"), str(ev["episodes"]), *_figures(ev, mass_kg, 1)]
+    cells = [label, rules(ev), str(ev["episodes"]), *_figures(ev, mass_kg, 1)]
     return "| " + " | ".join(cells) + " |"
 
 
@@ -169,7 +176,7 @@ def pool(evals: Sequence[dict]) -> dict:
     keys = ("success_rate", "fall_rate", "timeout_rate", "score", "energy_per_episode_j")
     return {
         "task": tasks[0],
-        "mirror": "/".join(sorted({ev.get("mirror", "off") for ev in evals})),
+        "mirror": "/".join(sorted({rules(ev) for ev in evals})),
         "episodes": n,
         "mean_steps_to_goal": steps / max(sum(wins), 1e-9),
         "distance_m": mean("distance_m"),

@@ -177,6 +177,11 @@ class LoopConfig:
             transitions (the learner, and a teacher before its handover; epsilon-greedy as
             ever), so that the buffer holds the policy the run is judged by, not the network
             alone. Needs an ``eval_mirror`` other than ``off``.
+        eval_stand: the rule of :data:`STAND_RULES` by which the evaluations' greedy policy
+            acts once it stands on its goal, after ``eval_mirror``'s, and so by which the best
+            parameters are chosen; a policy loaded from the run acts by it too (unless its
+            ``policy.json`` names another). The robots collect transitions without it. Other
+            than ``off`` it needs a biped environment.
     """
 
     num_envs: int = 1
@@ -189,6 +194,7 @@ class LoopConfig:
     eval_mirror: str = "off"
     eval_confirm: bool = False
     act_mirror: bool = False
+    eval_stand: str = "off"
 
     def __post_init__(self) -> None:
         _validate.number("loop.num_envs", self.num_envs, low=1, integer=True)
@@ -201,6 +207,7 @@ class LoopConfig:
         _validate.choice("loop.eval_mirror", self.eval_mirror, Q_RULES)
         _validate.boolean("loop.eval_confirm", self.eval_confirm)
         _validate.boolean("loop.act_mirror", self.act_mirror)
+        _validate.choice("loop.eval_stand", self.eval_stand, STAND_RULES)
         if self.act_mirror and self.eval_mirror == "off":
             raise ValueError(
                 "loop.act_mirror=true acts by loop.eval_mirror's rule, which is 'off'; set "

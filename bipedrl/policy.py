@@ -24,7 +24,7 @@ POLICIES_DIR = pathlib.Path(__file__).parent / "policies"
 #: ``loop.eval_mirror``, the rule its best parameters were chosen by), and optionally
 #: ``"ensemble": [DIR, ...]``: further policy folders (paths relative to this one) whose
 #: networks' action values are averaged with the folder's own (:func:`ensemble_q`), and
-#: ``"stand": RULE``, a rule of :data:`STAND_RULES` (absent: ``off``).
+#: ``"stand": RULE``, a rule of :data:`STAND_RULES` (absent: the run's ``loop.eval_stand``).
 POLICY_FILE = "policy.json"
 
 
@@ -209,12 +209,13 @@ class PolicyFile(NamedTuple):
     stand: str
 
 
-def _read_policy_file(run_dir: pathlib.Path, default: str) -> PolicyFile:
+def _read_policy_file(run_dir: pathlib.Path, default: str, stand: str) -> PolicyFile:
     """The rules and ensemble members of ``run_dir``'s :data:`POLICY_FILE`.
 
     Args:
         run_dir: a run directory or policy folder.
-        default: the mirror rule where the file names none (or there is no file).
+        default: the mirror rule where there is no file.
+        stand: the stand rule where the file names none (or there is no file).
 
     Returns:
         The members are ``run_dir`` joined with each path of ``"ensemble"``.
@@ -226,7 +227,7 @@ def _read_policy_file(run_dir: pathlib.Path, default: str) -> PolicyFile:
     """
     path = run_dir / POLICY_FILE
     if not path.is_file():
-        return PolicyFile(default, (), "off")
+        return PolicyFile(default, (), stand)
     try:
         spec = json.loads(path.read_text())
     except ValueError as e:
@@ -235,7 +236,7 @@ def _read_policy_file(run_dir: pathlib.Path, default: str) -> PolicyFile:
         not isinstance(spec, dict)
         or not {"mirror"} <= set(spec) <= {"mirror", "ensemble", "stand"}
         or spec["mirror"] not in Q_RULES
-        or spec.get("stand", "off") not in STAND_RULES
+        or spec.get("stand", stand) not in STAND_RULES
     ):
         raise checkpoint.CheckpointError(
             f'{path}: must be {{"mirror": RULE}} with RULE one of {", ".join(Q_RULES)}, and '
@@ -252,7 +253,7 @@ def _read_policy_file(run_dir: pathlib.Path, default: str) -> PolicyFile:
             f'{path}: "ensemble" must be a non-empty list of folders relative to {run_dir}; '
             f"got {members!r}"
         )
-    return PolicyFile(spec["mirror"], tuple(run_dir / m for m in members), spec.get("stand", "off"))
+    return PolicyFile(spec["mirror"], tuple(run_dir / m for m in members), spec.get("stand", stand))
 
 
 #: The config fields two runs' networks share where one stands in for the other: a teacher's
@@ -310,8 +311,8 @@ def load_policy(
 ) -> Policy:
     """The best evaluated parameters of a run as a stand-alone :class:`Policy`, acting by the
     mirror rule of its :data:`POLICY_FILE`, else the one its evaluations chose it by
-    (``loop.eval_mirror``), and by the file's stand rule (else ``off``); with the file's
-    ``"ensemble"``, the members' networks too.
+    (``loop.eval_mirror``), and by the file's stand rule, else the run's
+    (``loop.eval_stand``); with the file's ``"ensemble"``, the members' networks too.
 
     Args:
         name_or_dir: a run directory, or a shipped policy's name such as ``"biped4/front"``.
@@ -335,7 +336,7 @@ def load_policy(
         spec = {k: int(spec[k]) for k in ("num_actions", "motors", "observation_size")}
     except (ValueError, KeyError, TypeError) as e:
         raise checkpoint.CheckpointError(f"{spec_path}: not a valid env spec ({e!r})") from e
-    mirror, members, stand = _read_policy_file(run_dir, cfg.loop.eval_mirror)
+    mirror, members, stand = _read_policy_file(run_dir, cfg.loop.eval_mirror, cfg.loop.eval_stand)
     plan = cfg.stage_plan()
     indices = [stage] if stage is not None else list(range(len(plan)))[::-1]
     learner = dqn.make_learner(cfg.dqn, spec["num_actions"], spec["motors"])
@@ -388,8 +389,8 @@ def export_policy(
 
     ``dest`` gets ``config.json``, ``env.json``, the stage's ``best/`` checkpoint, where given
     ``eval.json`` (evaluation figures), and :data:`POLICY_FILE` where the rule it acts by is
-    not its config's ``loop.eval_mirror``, there are ``members`` or a stand rule other than
-    ``off``; :func:`load_policy` reads
+    not its config's ``loop.eval_mirror``, there are ``members`` or the stand rule is not its
+    ``loop.eval_stand``; :func:`load_policy` reads
     it like a run directory. Shipped policies are exported into ``POLICIES_DIR/<robot>/<task>``.
 
     Args:
@@ -440,8 +441,10 @@ def export_policy(
         ensemble = [f"members/{k}" for k in range(1, len(members) + 1)]
         for member, folder in zip(members, ensemble, strict=True):
             export_policy(member, tmp / folder)
-        spec = {"mirror": rule, "ensemble": ensemble, "stand": on_goal}
-        spec = {k: v for k, v in spec.items() if v and (k, v) != ("stand", "off")}
+        spec = {"mirror": rule, "ensemble": ensemble}
+        spec = {k: v for k, v in spec.items() if v}
+        if on_goal != pol.config.loop.eval_stand:
+            spec["stand"] = on_goal
         if len(spec) > 1 or rule != pol.config.loop.eval_mirror:
             (tmp / POLICY_FILE).write_text(json.dumps(spec) + "\n")
         if ensemble:

@@ -33,7 +33,7 @@ from bipedrl import config as config_lib
 from bipedrl.batching import cpu_limit, vmap_envs
 from bipedrl.config import LoopConfig, StageConfig, TrainConfig
 from bipedrl.env import make_env
-from bipedrl.policy import load_policy, network_differences, resolve, write_env_spec
+from bipedrl.policy import load_policy, network_differences, resolve, stand_q, write_env_spec
 from bipedrl.runlog import RunLogger
 
 
@@ -183,6 +183,21 @@ def eval_q_values(env: Env, learner: dqn.Learner, rule: str) -> evaluate.QFuncti
     if rule == "off":
         return learner.q_values
     return symmetry.symmetric_q(learner.q_values, _mirror_of(env, f"loop.eval_mirror={rule}"), rule)
+
+
+def judged_q_values(env: Env, learner: dqn.Learner, loop: LoopConfig) -> evaluate.QFunction:
+    """The action values of the policy a run is judged by: :func:`eval_q_values` under
+    ``loop.eval_mirror``, then :func:`bipedrl.policy.stand_q` under ``loop.eval_stand``.
+
+    Raises:
+        ValueError: a stand rule other than ``off`` for an environment without motors,
+            naming ``loop.eval_stand``.
+    """
+    q_values = eval_q_values(env, learner, loop.eval_mirror)
+    try:
+        return stand_q(q_values, int(getattr(env, "motors", 0)), loop.eval_stand)
+    except ValueError as e:
+        raise ValueError(f"loop.eval_stand={loop.eval_stand!r}: {e}") from None
 
 
 def behaviour(env: Env, learner: dqn.Learner, loop: LoopConfig) -> dqn.ActFn:
@@ -622,10 +637,7 @@ def _train_stage(
         chunk = make_chunk(env, learner, cfg, stage, teacher_params is not None, mesh)
         evaluator = jax.jit(
             evaluate.make_evaluator(
-                env,
-                eval_q_values(env, learner, cfg.loop.eval_mirror),
-                cfg.loop.eval_episodes,
-                mesh=mesh,
+                env, judged_q_values(env, learner, cfg.loop), cfg.loop.eval_episodes, mesh=mesh
             )
         )
         teacher_arg = teacher_params if teacher_params is not None else np.zeros((), np.float32)

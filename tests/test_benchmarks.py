@@ -205,6 +205,9 @@ def test_results_table_prints_evaluations_to_a_tenth_of_a_percent(capsys, tmp_pa
     (tmp_path / "moved.json").write_text(json.dumps({**moved, "policy": "gone", "robot": "biped4"}))
     _script("results_table").main(["--evals", str(tmp_path / "moved.json")])
     assert capsys.readouterr().out.splitlines()[-1].endswith("| 125 J/m | 6.4 |"), "its own robot"
+    (tmp_path / "held.json").write_text(json.dumps({**moved, "stand": "hold"}))
+    _script("results_table").main(["--evals", str(tmp_path / "held.json")])
+    assert "| held | mean, stand hold | 600 |" in capsys.readouterr().out, "its stand rule"
     bad = tmp_path / "bad.json"
     bad.write_text('{"policy": "biped9/front"}')
     with pytest.raises(SystemExit, match="bad.json: biped9/front: neither a run directory"):

@@ -25,7 +25,7 @@ TINY = [
     "--quiet",
 ]
 
-#: The mirror rule of each evaluator the tiny run's training built.
+#: The mirror and stand rules of each evaluator the tiny run's training built.
 TRAINED_RULES: list[str] = []
 
 
@@ -34,14 +34,14 @@ def tiny_run(tmp_path_factory):
     from bipedrl import training
 
     run_dir = tmp_path_factory.mktemp("cli") / "run"
-    build = training.eval_q_values
+    build = training.judged_q_values
 
-    def spy(env, learner, rule):
-        TRAINED_RULES.append(rule)
-        return build(env, learner, rule)
+    def spy(env, learner, loop):
+        TRAINED_RULES.append(f"{loop.eval_mirror}, stand {loop.eval_stand}")
+        return build(env, learner, loop)
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(training, "eval_q_values", spy)
+        mp.setattr(training, "judged_q_values", spy)
         argv = ["train", "--preset", "quick", "--task", "front", "-o", str(run_dir), *TINY]
         assert cli.main(argv) == 0
     return run_dir
@@ -77,7 +77,7 @@ def test_eval_prints_the_figures_as_json(tiny_run, capsys):
     assert out["mirror"] == "mean", "the rule its training evaluations chose it by"
     assert out["networks"] == 1 and out["seed"] == 0
     assert out["stand"] == "off", "no policy.json: the network's actions on the goal too"
-    assert TRAINED_RULES == ["mean"], "training evaluated by loop.eval_mirror"
+    assert TRAINED_RULES == ["mean, stand off"], "training evaluated by loop.eval_mirror"
 
 
 def test_eval_mirror_and_physics_are_recorded_and_checked(tiny_run, capsys):
@@ -141,7 +141,7 @@ def test_eval_acts_by_the_exported_mirror_rule_unless_told_otherwise(tiny_run, t
 def test_the_stand_rule_is_exported_loaded_and_overridden(tiny_run, tmp_path, capsys):
     from bipedrl import actions, encoding
     from bipedrl.checkpoint import CheckpointError
-    from bipedrl.policy import POLICY_FILE, load_policy
+    from bipedrl.policy import POLICY_FILE, export_policy, load_policy
 
     dest = tmp_path / "stand"
     assert cli.main(["export", str(tiny_run), str(dest), "--stand", "hold"]) == 0
@@ -155,6 +155,17 @@ def test_the_stand_rule_is_exported_loaded_and_overridden(tiny_run, tmp_path, ca
     capsys.readouterr()
     assert cli.main(["eval", str(dest), "--episodes", "1", "--json", "--stand", "off"]) == 0
     assert json.loads(capsys.readouterr().out)["stand"] == "off", "the flag overrides the file"
+    # A run chosen under loop.eval_stand=hold acts by it unless its policy.json says otherwise.
+    held = tmp_path / "held"
+    shutil.copytree(tiny_run, held)
+    cfg = json.loads((held / "config.json").read_text())
+    cfg["loop"]["eval_stand"] = "hold"
+    (held / "config.json").write_text(json.dumps(cfg))
+    assert load_policy(held).stand == "hold"
+    assert not (export_policy(held, tmp_path / "held_own") / POLICY_FILE).exists(), "its config's"
+    off = export_policy(held, tmp_path / "held_off", stand="off")
+    assert json.loads((off / POLICY_FILE).read_text()) == {"mirror": "mean", "stand": "off"}
+    assert load_policy(off).stand == "off"
     (dest / POLICY_FILE).write_text('{"mirror": "off", "stand": "sit"}')
     with pytest.raises(CheckpointError, match=r'"stand": one of off, hold.*sit'):
         load_policy(dest)

@@ -29,6 +29,7 @@ def test_shipped_policy_loads_by_name_and_matches_its_robot(name):
     figures = json.loads((POLICIES_DIR / name / "eval.json").read_text())
     assert figures["eval_cpu"]["episodes"] == 100 * env.num_goals
     assert figures["eval_cpu"].get("mirror", "off") == policy.mirror, "figures of its own rule"
+    assert figures["eval_cpu"].get("stand", "off") == policy.stand, "and its own stand"
 
 
 def test_shipped_biped4_front_reaches_its_goal_on_the_cpu(capsys):
@@ -67,4 +68,6 @@ def test_results_status_table_states_each_shipped_policys_own_figures(name):
     assert _figures(figures["eval_cpu"]) in row[2], f"seed 0 of {name}: {row[2]}"
     if "eval_cpu_seed1" in figures:
         assert _figures(figures["eval_cpu_seed1"]) in row[3], f"seed 1 of {name}: {row[3]}"
-    assert row[6] == figures["eval_cpu"].get("mirror", "off")
+    ev = figures["eval_cpu"]
+    stand = ev.get("stand", "off")
+    assert row[6] == ev.get("mirror", "off") + ("" if stand == "off" else f", stand {stand}")

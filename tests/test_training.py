@@ -149,6 +149,17 @@ def test_evaluations_mirror_only_a_biped():
         training.eval_q_values(ChainEnv(CHAIN), learner, "mean")
 
 
+def test_evaluations_stand_by_loop_eval_stand_only_on_a_biped():
+    loop = dataclasses.replace(_cfg().loop, eval_stand="hold")
+    learner = dqn.make_learner(_cfg().dqn, 3, 0)
+    with pytest.raises(ValueError, match="loop.eval_stand='hold': .*no motors"):
+        training.judged_q_values(ChainEnv(CHAIN), learner, loop)
+    off = dataclasses.replace(loop, eval_stand="off")
+    assert training.judged_q_values(ChainEnv(CHAIN), learner, off) is learner.q_values
+    with pytest.raises(ValueError, match="loop.eval_stand='sit' is not allowed"):
+        dataclasses.replace(loop, eval_stand="sit")
+
+
 def test_load_policy_picks_the_trainers_actions(chain_run):
     run_dir, _ = chain_run
     policy = load_policy(run_dir)
