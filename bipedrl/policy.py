@@ -127,6 +127,10 @@ class Policy:
         _validate.choice("mirror", self.mirror, Q_RULES)
         _validate.number("networks", self.networks, low=1, integer=True)
         _validate.choice("stand", self.stand, STAND_RULES)
+        if self.stand != "off" and self.motors < 1:
+            raise ValueError(
+                f"stand={self.stand!r} needs a robot's flags; this policy has no motors"
+            )
 
     @property
     def robot(self) -> str:

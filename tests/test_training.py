@@ -171,6 +171,8 @@ def test_load_policy_picks_the_trainers_actions(chain_run):
     obs = jnp.stack([env._obs(jnp.int32(p), jnp.int32(0)) for p in range(CHAIN)])
     np.testing.assert_array_equal(jax.jit(policy)(obs), learner.greedy(params, obs))
     assert int(policy(obs[0])) == 1, "the learned policy moves right"
+    with pytest.raises(ValueError, match="stand='hold' needs a robot's flags"):
+        dataclasses.replace(policy, stand="hold")
 
 
 def test_export_policy_copies_what_loads_it_and_never_overwrites(chain_run, tmp_path):
