@@ -454,7 +454,8 @@ def _export(args: argparse.Namespace) -> int:
     except FileExistsError as e:
         raise ValueError(str(e)) from None
     pol = policy.load_policy(dest)
-    print(f"{dest}: {pol.robot} {pol.task}, {pol.networks} network(s), mirror {pol.mirror}")
+    rules = f"mirror {pol.mirror}, stand {pol.stand}"
+    print(f"{dest}: {pol.robot} {pol.task}, {pol.networks} network(s), {rules}")
     return 0
 
 
