@@ -429,7 +429,7 @@ def export_policy(
     if pol.networks > 1:
         raise ValueError(f"{run_dir}: an ensemble of {pol.networks} networks; export its members")
     rule = pol.mirror if mirror is None else mirror
-    on_goal = pol.stand if stand is None else stand
+    stand_rule = pol.stand if stand is None else stand
     if dest.exists():
         raise FileExistsError(f"{dest}: exists; export into a new folder")
     source = checkpoint.stage_dir(run_dir, pol.stage, pol.task)
@@ -445,10 +445,11 @@ def export_policy(
         ensemble = [f"members/{k}" for k in range(1, len(members) + 1)]
         for member, folder in zip(members, ensemble, strict=True):
             export_policy(member, tmp / folder)
-        spec = {"mirror": rule, "ensemble": ensemble}
-        spec = {k: v for k, v in spec.items() if v}
-        if on_goal != pol.config.loop.eval_stand:
-            spec["stand"] = on_goal
+        spec: dict[str, Any] = {"mirror": rule}
+        if ensemble:
+            spec["ensemble"] = ensemble
+        if stand_rule != pol.config.loop.eval_stand:
+            spec["stand"] = stand_rule
         if len(spec) > 1 or rule != pol.config.loop.eval_mirror:
             (tmp / POLICY_FILE).write_text(json.dumps(spec) + "\n")
         if ensemble:
