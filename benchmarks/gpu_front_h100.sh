@@ -8,9 +8,14 @@
 #   3. with what is left, the environment with the fast physics around its peak against the C
 #      engine and `mujoco.rollout` on the same machine (gpu_bench3.sh's first part).
 #
-#   bash benchmarks/gpu_front_h100.sh OUT [SECONDS]
+# EXTRA adds `--set` options to the training run (session 41: two seeds of the shipped recipe
+# ran in 307-321 s but reached 85-95 % success, docs/results.md "biped4 `front` from scratch
+# on an H100"), e.g. EXTRA='--set loop.eval_confirm=true --set dqn.learning_rate=1e-4'.
+#
+#   [EXTRA='--set ...'] bash benchmarks/gpu_front_h100.sh OUT [SECONDS]
 set -u
 out=$1 budget=${2:-570}
+read -ra extra <<<"${EXTRA:-}"
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 . "$(dirname "$0")/part.sh"
@@ -18,7 +23,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out
 start=$SECONDS
 part 420 train python3 -m bipedrl train --preset gpu --task front \
   --set dqn.absorbing_terminal=true --set dqn.mirror=true --set env.physics.torso_contacts=false \
-  -o "$out/run" --overwrite --quiet
+  "${extra[@]}" -o "$out/run" --overwrite --quiet
 echo "train process wall $((SECONDS - start)) s (launch to exit, compilation included)" \
   | tee -a "$out/train.txt"
 export XLA_PYTHON_CLIENT_MEM_FRACTION=0.3

@@ -7,12 +7,13 @@ import importlib.util
 import json
 import pathlib
 
+import numpy as np
 import pytest
 
 from bipedrl import bench
 from bipedrl.checkpoint import CheckpointError
 from bipedrl.env_config import parse_physics
-from bipedrl.policy import resolve
+from bipedrl.policy import load_policy, resolve
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -351,3 +352,65 @@ def test_large_cpu_batch_does_not_hang():
 def test_hang_probe_refuses_bad_sizes():
     with pytest.raises(SystemExit):
         _script("cpu_batch_hang").main(["--envs", "0"])
+
+
+def test_fall_trace_tells_where_a_fall_started():
+    """Three synthetic episodes of 6 actions: one tips out of the disc and falls, one reaches
+    its goal, one is still going when the trace ends."""
+    module = _script("fall_trace")
+    t, n = 6, 3
+    live = np.ones((t, n), bool)
+    live[5:, 0] = False  # ended by the fall at action 4
+    live[4:, 1] = False  # ended by the success at action 3
+    fall = np.zeros((t, n), bool)
+    fall[4, 0] = True
+    fall[5, 0] = True  # after the end: ignored
+    success = np.zeros((t, n), bool)
+    success[3, 1] = True
+    dist = np.full((t, n), 0.02)
+    dist[2:, 0] = [0.12, 0.2, 0.3, 0.3]  # leaves the 0.1 m disc at action 2
+    tilt = np.zeros((t, n))
+    tilt[:, 0] = [4.0, 8.0, 25.0, 40.0, 60.0, 60.0]
+    tilt[:, 1] = [1.0, 3.0, 2.0, 1.0, 90.0, 90.0]  # 90 after its end: ignored
+    yaw = np.zeros((t, n))
+    yaw[:, 0] = [5.0, 40.0, 80.0, 110.0, 135.0, 135.0]
+    tr = {"live": live, "fall": fall, "success": success, "dist_m": dist, "tilt_deg": tilt}
+    out = module.summarise({**tr, "yaw_deg": yaw}, reach_radius=0.1)
+    assert out["episodes"] == 3
+    assert out["fall_rate"] == pytest.approx(1 / 3)
+    assert out["success_rate"] == pytest.approx(1 / 3)
+    falls = out["falls"]
+    assert falls["count"] == 1 and falls["mean_actions_to_fall"] == 5
+    assert falls["left_disc_fraction"] == 1.0
+    assert falls["actions_from_leaving_to_fall_median"] == 2
+    assert falls["tilt_on_leaving_deg_p10_p50_p90"] == [25.0] * 3
+    assert falls["tilt_3_actions_before_leaving_deg_p10_p50_p90"] == [4.0] * 3  # clipped at 0
+    assert falls["turned_at_fall_counts"] == [0, 0, 0, 0, 1, 0, 0]  # 130 degrees
+    wins = out["successes"]
+    assert wins["count"] == 1 and wins["mean_actions_to_goal"] == 4
+    assert wins["max_tilt_deg_p50_p90_p99"] == [3.0] * 3
+
+
+def test_fall_trace_runs_the_evaluators_episodes(tmp_path):
+    """The trace of a shipped policy replays ``bipedrl eval``'s episodes (same keys, same
+    rules): the same outcomes and actions to the goal."""
+    import jax
+
+    from bipedrl import evaluate
+
+    module = _script("fall_trace")
+    out = tmp_path / "trace.json"
+    args = ["biped4/turn", "--goal", "0,0,-90", "--episodes", "3", "--seed", "2"]
+    figures = module.main([*args, "--out", str(out)])
+    assert json.loads(out.read_text()) == figures
+    pol = load_policy("biped4/turn")
+    env = module.make_env(pol, "0,0,-90")
+    ev = jax.jit(evaluate.make_evaluator(env, pol.q_function(), 3))
+    ref = jax.device_get(ev(pol.params, jax.random.PRNGKey(2)))
+    assert figures["success_rate"] == pytest.approx(float(ref["success_rate"]))
+    assert figures["fall_rate"] == pytest.approx(float(ref["fall_rate"]))
+    assert figures["successes"]["mean_actions_to_goal"] == pytest.approx(
+        float(ref["mean_steps_to_goal"])
+    )
+    with pytest.raises(SystemExit):
+        module.main(["biped4/turn", "--goal", "0,0,90;0,0,-90"])
