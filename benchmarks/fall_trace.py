@@ -3,14 +3,16 @@
 Runs the same episodes as ``bipedrl eval POLICY --goals GOAL --episodes N --seed S`` (the
 evaluator's keys and resets), acting by the policy's own mirror and stand rules, and records
 each action's torso tilt, yaw and distance from the goal. For the episodes that fell it
-reports when the torso first left the goal's disc (``env.reach_radius``) against when the
-fall was declared, how far the torso was tilted then and three actions earlier, and how far
-the robot had turned; for the successes, how far they tilted and strayed at most. That tells
-a tip that carries the torso out of the disc from a walk-off that changes what the angle flag
-measures (docs/results.md, "biped6 `turn`'s half turn").
+reports how far from the goal they fell; when the torso first left the goal's disc
+(``env.reach_radius``; on a walk, after reaching it) against when the fall was declared,
+and how far the torso was tilted then and three actions earlier; and how far the robot had
+turned. For the successes: how far they tilted and strayed at most. That tells a tip that
+carries the torso out of the disc from a walk-off that changes what the angle flag measures
+(docs/results.md, "biped6 `turn`'s half turn").
 
     python benchmarks/fall_trace.py biped6/turn --goal 0,0,180 --episodes 300 --seed 1 \
         --out trace.json
+    python benchmarks/fall_trace.py biped6/front_back --goal=-0.5,0,0    # "=" before a "-"
 """
 
 from __future__ import annotations
@@ -96,12 +98,14 @@ def summarise(tr: dict[str, np.ndarray], reach_radius: float) -> dict[str, Any]:
     fell = np.flatnonzero(ended_fall.any(0))
     won = np.flatnonzero(ended_win.any(0))
     n = live.shape[1]
-    fall_step, leave_step, tilt_leave, tilt_before, turned = [], [], [], [], []
+    fall_step, leave_step, tilt_leave, tilt_before, turned, left = [], [], [], [], [], []
     for i in fell:
         t = int(np.argmax(ended_fall[:, i]))
         fall_step.append(t)
+        left.append(tr["dist_m"][t, i])
         turned.append(abs(tr["yaw_deg"][t, i] - tr["yaw_deg"][0, i]))
-        out = np.flatnonzero(tr["dist_m"][: t + 1, i] > reach_radius)
+        inside = tr["dist_m"][: t + 1, i] <= reach_radius
+        out = np.flatnonzero(inside[:-1] & ~inside[1:]) + 1  # in the disc, then out of it
         if out.size:
             b = int(out[0])
             leave_step.append(t - b)
@@ -118,6 +122,7 @@ def summarise(tr: dict[str, np.ndarray], reach_radius: float) -> dict[str, Any]:
         "falls": {
             "count": len(fell),
             "mean_actions_to_fall": float(np.mean(fall_step)) + 1 if fall_step else None,
+            "dist_to_goal_at_fall_m_p10_p50_p90": _pctl(left, (10, 50, 90)),
             "left_disc_fraction": len(leave_step) / len(fell) if len(fell) else None,
             "actions_from_leaving_to_fall_median": (
                 float(np.median(leave_step)) if leave_step else None

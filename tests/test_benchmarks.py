@@ -381,6 +381,7 @@ def test_fall_trace_tells_where_a_fall_started():
     assert out["success_rate"] == pytest.approx(1 / 3)
     falls = out["falls"]
     assert falls["count"] == 1 and falls["mean_actions_to_fall"] == 5
+    assert falls["dist_to_goal_at_fall_m_p10_p50_p90"] == [0.3] * 3
     assert falls["left_disc_fraction"] == 1.0
     assert falls["actions_from_leaving_to_fall_median"] == 2
     assert falls["tilt_on_leaving_deg_p10_p50_p90"] == [25.0] * 3
@@ -389,6 +390,12 @@ def test_fall_trace_tells_where_a_fall_started():
     wins = out["successes"]
     assert wins["count"] == 1 and wins["mean_actions_to_goal"] == 4
     assert wins["max_tilt_deg_p50_p90_p99"] == [3.0] * 3
+    # A fall on the way to a goal it never reached left no disc.
+    dist[:, 0] = 0.5
+    walk = module.summarise({**tr, "dist_m": dist, "yaw_deg": yaw}, reach_radius=0.1)["falls"]
+    assert walk["left_disc_fraction"] == 0.0
+    assert walk["tilt_on_leaving_deg_p10_p50_p90"] is None
+    assert walk["dist_to_goal_at_fall_m_p10_p50_p90"] == [0.5] * 3
 
 
 def test_fall_trace_runs_the_evaluators_episodes(tmp_path):
