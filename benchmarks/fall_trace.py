@@ -26,11 +26,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bipedrl import config as config_lib
-from bipedrl import policy, training
+from bipedrl import policy
 from bipedrl.batching import cpu_limit, vmap_envs
 from bipedrl.bench import write_json
 from bipedrl.cli import parse_goals
+from bipedrl.env import BipedEnv
 
 #: Edges of the histogram of how far the robot had turned when it fell, degrees.
 TURN_EDGES = (0, 30, 60, 90, 120, 150, 180, 360)
@@ -38,19 +38,20 @@ TURN_EDGES = (0, 30, 60, 90, 120, 150, 180, 360)
 LOOKBACK = 3
 
 
-def make_env(pol: policy.Policy, goal: str) -> Any:
+def make_env(pol: policy.Policy, goal: str) -> BipedEnv:
     """The policy's environment with its goals replaced by ``goal`` (``"x,y,heading"``)."""
-    cfg = pol.config
-    env_cfg = dataclasses.replace(cfg.env, goals=parse_goals(goal))
-    stage = config_lib.StageConfig(task=cfg.env.task, total_steps=1)
-    return training.stage_env(dataclasses.replace(cfg, env=env_cfg), stage)
+    return BipedEnv(dataclasses.replace(pol.config.env, goals=parse_goals(goal)))
 
 
-def trace(pol: policy.Policy, env: Any, episodes: int, key: jax.Array) -> dict[str, np.ndarray]:
-    """Roll ``episodes`` episodes of goal 0 for ``env.episode_length`` actions.
+def trace(
+    pol: policy.Policy, env: BipedEnv, episodes: int, key: jax.Array
+) -> dict[str, np.ndarray]:
+    """Roll ``episodes`` episodes of goal 0 until each has ended, for at most
+    ``T = env.episode_length`` actions (as the evaluator does).
 
     Returns arrays of shape ``(T, N)``: ``live`` (the episode had not ended before this
-    action), ``fall`` and ``success`` (this action ended it so), ``dist_m`` (torso to goal),
+    action; false in every row after the last episode ended, whose other entries are zero),
+    ``fall`` and ``success`` (this action ended it so), ``dist_m`` (torso to goal),
     ``tilt_deg`` (torso from upright) and ``yaw_deg`` (unwrapped along each episode).
     """
     q = pol.q_function()
@@ -59,11 +60,16 @@ def trace(pol: policy.Policy, env: Any, episodes: int, key: jax.Array) -> dict[s
     reset = vmap_envs(env.reset_with_goal, limit)
     torso = env.spec.torso_id
 
+    horizon = env.episode_length
+    dtypes = {"live": bool, "fall": bool, "success": bool}
+    names = ("live", "fall", "success", "dist_m", "tilt_deg", "yaw_rad")
+
     def run(params: Any, key: jax.Array) -> dict[str, jax.Array]:
         state = reset(jax.random.split(key, episodes), jnp.zeros((episodes,), jnp.int32))
+        rows = {k: jnp.zeros((horizon, episodes), dtypes.get(k, jnp.float32)) for k in names}
 
-        def body(carry: tuple, _: None) -> tuple:
-            s, live = carry
+        def body(c: tuple) -> tuple:
+            t, s, live, rows = c
             a = jnp.argmax(q(params, s.obs), axis=-1).astype(jnp.int32)
             nxt = step(s, a)
             rot = nxt.pipeline_state.xmat[:, torso]
@@ -75,10 +81,14 @@ def trace(pol: policy.Policy, env: Any, episodes: int, key: jax.Array) -> dict[s
                 "tilt_deg": jnp.degrees(jnp.arccos(jnp.clip(rot[:, 2, 2], -1.0, 1.0))),
                 "yaw_rad": jnp.arctan2(rot[:, 1, 0], rot[:, 0, 0]),
             }
-            return (nxt, live & (nxt.done <= 0)), rec
+            rows = {k: rows[k].at[t].set(rec[k]) for k in names}
+            return t + 1, nxt, live & (nxt.done <= 0), rows
 
-        init = (state, jnp.ones((episodes,), bool))
-        return jax.lax.scan(body, init, None, length=env.episode_length)[1]
+        def cond(c: tuple) -> jax.Array:
+            return (c[0] < horizon) & jnp.any(c[2])
+
+        init = (jnp.int32(0), state, jnp.ones((episodes,), bool), rows)
+        return jax.lax.while_loop(cond, body, init)[3]
 
     out = jax.device_get(jax.jit(run)(pol.params, key))
     out = {k: np.asarray(v) for k, v in out.items()}
@@ -98,11 +108,11 @@ def summarise(tr: dict[str, np.ndarray], reach_radius: float) -> dict[str, Any]:
     fell = np.flatnonzero(ended_fall.any(0))
     won = np.flatnonzero(ended_win.any(0))
     n = live.shape[1]
-    fall_step, leave_step, tilt_leave, tilt_before, turned, left = [], [], [], [], [], []
+    fall_step, leave_step, tilt_leave, tilt_before, turned, fall_dist = [], [], [], [], [], []
     for i in fell:
         t = int(np.argmax(ended_fall[:, i]))
         fall_step.append(t)
-        left.append(tr["dist_m"][t, i])
+        fall_dist.append(tr["dist_m"][t, i])
         turned.append(abs(tr["yaw_deg"][t, i] - tr["yaw_deg"][0, i]))
         inside = tr["dist_m"][: t + 1, i] <= reach_radius
         out = np.flatnonzero(inside[:-1] & ~inside[1:]) + 1  # in the disc, then out of it
@@ -122,7 +132,7 @@ def summarise(tr: dict[str, np.ndarray], reach_radius: float) -> dict[str, Any]:
         "falls": {
             "count": len(fell),
             "mean_actions_to_fall": float(np.mean(fall_step)) + 1 if fall_step else None,
-            "dist_to_goal_at_fall_m_p10_p50_p90": _pctl(left, (10, 50, 90)),
+            "dist_to_goal_at_fall_m_p10_p50_p90": _pctl(fall_dist, (10, 50, 90)),
             "left_disc_fraction": len(leave_step) / len(fell) if len(fell) else None,
             "actions_from_leaving_to_fall_median": (
                 float(np.median(leave_step)) if leave_step else None
