@@ -40,10 +40,17 @@ from bipedrl.env_config import PhysicsOptions, parse_physics
 
 
 def machine() -> dict:
-    """What a benchmark ran on: device, device count, host CPU, date, versions."""
+    """What a benchmark ran on: device, device count, host CPU, date, versions.
+
+    ``device_bytes_limit`` is what JAX's allocator may hand out on the first device (bytes;
+    on a GPU 75 % of its memory unless ``XLA_PYTHON_CLIENT_MEM_FRACTION`` says otherwise),
+    ``None`` where the backend does not report it (the CPU).
+    """
     d = jax.devices()[0]
+    stats = d.memory_stats() or {}
     return {
         "device": f"{d.platform}:{getattr(d, 'device_kind', '')}",
+        "device_bytes_limit": stats.get("bytes_limit"),
         "devices": jax.device_count(),
         "host": platform.processor() or platform.machine(),
         "cpu_count": os.cpu_count(),
@@ -60,11 +67,25 @@ def write_json(path: str | None, result: dict) -> None:
             json.dump(result, f, indent=1)
 
 
+def _device_bytes(compiled) -> int:
+    """Device memory a compiled function holds while it runs: arguments, outputs and XLA's
+    temporaries, less the outputs that reuse an argument's buffer (bytes, from XLA's own
+    buffer assignment, so known before the first run)."""
+    m = compiled.memory_analysis()
+    return int(
+        m.argument_size_in_bytes
+        + m.output_size_in_bytes
+        + m.temp_size_in_bytes
+        - m.alias_size_in_bytes
+    )
+
+
 def _timed(fn, *args, repeats: int):
-    """(compile seconds, best run seconds) of a jitted function."""
+    """(compile seconds, best run seconds, device bytes) of a jitted function."""
     t = time.perf_counter()
     compiled = fn.lower(*args).compile()
     compile_s = time.perf_counter() - t
+    device_bytes = _device_bytes(compiled)
     out = compiled(*args)
     jax.block_until_ready(out)
     best = float("inf")
@@ -73,7 +94,7 @@ def _timed(fn, *args, repeats: int):
         out = compiled(*args)
         jax.block_until_ready(out)
         best = min(best, time.perf_counter() - t)
-    return compile_s, best
+    return compile_s, best, device_bytes
 
 
 def bench_mjx(
@@ -101,9 +122,11 @@ def bench_mjx(
 
     Returns:
         A row: ``robot``, ``num_envs``, ``substeps``, ``timestep_s``, ``iterations``,
-        ``ls_iterations``; with ``physics_only``, ``physics_compile_s``,
-        ``physics_control_steps_per_s`` and ``physics_steps_per_s``; with ``full_env``,
-        ``env_compile_s`` and ``env_control_steps_per_s``.
+        ``ls_iterations``, ``state_bytes_per_env`` (one environment's ``State``); with
+        ``physics_only``, ``physics_compile_s``, ``physics_control_steps_per_s``,
+        ``physics_steps_per_s`` and ``physics_device_bytes``; with ``full_env``,
+        ``env_compile_s``, ``env_control_steps_per_s`` and ``env_device_bytes`` (what the
+        timed function holds on the device while it runs, from XLA's buffer assignment).
 
     Raises:
         ValueError: neither ``physics_only`` nor ``full_env``.
@@ -156,16 +179,19 @@ def bench_mjx(
         "timestep_s": float(opt.timestep),
         "iterations": int(opt.iterations),
         "ls_iterations": int(opt.ls_iterations),
+        "state_bytes_per_env": sum(x.nbytes for x in jax.tree.leaves(state)) // n,
     }
     if physics_only:
-        c_phys, t_phys = _timed(step_physics, state.pipeline_state, key, repeats=repeats)
+        c_phys, t_phys, b_phys = _timed(step_physics, state.pipeline_state, key, repeats=repeats)
         row["physics_compile_s"] = c_phys
         row["physics_control_steps_per_s"] = n * actions / t_phys
         row["physics_steps_per_s"] = n * actions * spec.substeps / t_phys
+        row["physics_device_bytes"] = b_phys
     if full_env:
-        c_full, t_full = _timed(full, state, key, repeats=repeats)
+        c_full, t_full, b_full = _timed(full, state, key, repeats=repeats)
         row["env_compile_s"] = c_full
         row["env_control_steps_per_s"] = n * actions / t_full
+        row["env_device_bytes"] = b_full
     return row
 
 
@@ -233,9 +259,15 @@ def run(args: argparse.Namespace) -> dict:
     if args.quick:
         args.envs, args.actions, args.repeats = [4], 2, 1
     physics = parse_physics(args.physics)
-    rows, base = [], []
+    rows, base, failed = [], [], []
     # Rewritten after every measurement, so a run cut short keeps what it measured.
-    result = {**machine(), "physics": dataclasses.asdict(physics), "mjx": rows, "c": base}
+    result = {
+        **machine(),
+        "physics": dataclasses.asdict(physics),
+        "mjx": rows,
+        "c": base,
+        "failed": failed,
+    }
     for robot in args.robots:
         base.append(
             bench_c(
@@ -250,8 +282,12 @@ def run(args: argparse.Namespace) -> dict:
         for n in args.envs:
             try:
                 rows.append(bench_mjx(robot, n, args.actions, args.repeats, physics))
-            except Exception as e:  # out of device memory at the largest counts
-                print(f"{robot} n={n}: {type(e).__name__}: {str(e)[:200]}")
+            except Exception as e:  # out of device memory past the largest count that fits
+                failed.append(
+                    {"robot": robot, "num_envs": n, "error": f"{type(e).__name__}: {e}"[:500]}
+                )
+                print(f"{robot} n={n}: {failed[-1]['error'][:200]}", flush=True)
+                write_json(args.out, result)
                 break
             print(json.dumps(rows[-1]), flush=True)
             write_json(args.out, result)
@@ -265,8 +301,10 @@ def run(args: argparse.Namespace) -> dict:
         print(
             f"{r['robot']:8} {r['num_envs']:>7} {r['env_control_steps_per_s']:>12,.0f} "
             f"{r['physics_control_steps_per_s']:>12,.0f} {ratio:>10.2f} "
-            f"{r['env_compile_s']:>9.1f}"
+            f"{r['env_compile_s']:>9.1f} {r['env_device_bytes'] / 1e6:>8,.0f}"
         )
+    for f in failed:
+        print(f"{f['robot']:8} {f['num_envs']:>7} did not run: {f['error'][:120]}")
     for c in base:
         print(
             f"{c['robot']:8} C single thread {c['c_single_control_steps_per_s']:,.0f} ctrl/s; "

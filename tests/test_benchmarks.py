@@ -131,6 +131,55 @@ def test_env_benchmark_keeps_the_baselines_and_finished_rows_when_cut_short(tmp_
     assert kept["mjx"] == [{"robot": "biped4", "num_envs": 4}]
 
 
+def test_env_benchmark_records_the_count_that_does_not_fit_and_goes_on(tmp_path, monkeypatch):
+    """Past the largest count that fits, the failure is kept in the JSON (the memory's limit)
+    and the next robot's sweep still runs."""
+    def fake_mjx(robot, n, *_):
+        if robot == "biped4" and n > 4:
+            raise RuntimeError("RESOURCE_EXHAUSTED: Out of memory allocating 123 bytes")
+        return {
+            "robot": robot,
+            "num_envs": n,
+            "env_control_steps_per_s": 1.0,
+            "physics_control_steps_per_s": 1.0,
+            "env_compile_s": 1.0,
+            "env_device_bytes": 2e6,
+        }
+
+    monkeypatch.setattr(bench, "bench_mjx", fake_mjx)
+    monkeypatch.setattr(
+        bench,
+        "bench_c",
+        lambda robot, **_: {
+            "robot": robot,
+            "c_single_control_steps_per_s": 1.0,
+            "c_rollout_control_steps_per_s": 1.0,
+            "c_rollout_threads": 1,
+        },
+    )
+    out = tmp_path / "env.json"
+    args = argparse.Namespace(
+        robots=["biped4", "biped6"],
+        envs=[4, 8, 16],
+        actions=2,
+        repeats=1,
+        physics="mjcf",
+        quick=False,
+        out=str(out),
+    )
+    bench.run(args)
+    kept = json.loads(out.read_text())
+    assert [(r["robot"], r["num_envs"]) for r in kept["mjx"]] == [
+        ("biped4", 4),
+        ("biped6", 4),
+        ("biped6", 8),
+        ("biped6", 16),
+    ]
+    (failed,) = kept["failed"]
+    assert failed["robot"] == "biped4" and failed["num_envs"] == 8
+    assert failed["error"].startswith("RuntimeError: RESOURCE_EXHAUSTED")
+
+
 def test_bench_mjx_refuses_to_time_nothing():
     with pytest.raises(ValueError, match="physics_only and full_env are both off"):
         bench.bench_mjx("biped4", 4, 1, 1, full_env=False, physics_only=False)

@@ -284,6 +284,11 @@ def test_bench_quick_runs_and_writes_json(tmp_path, capsys):
     assert result["mjx"] and result["c"]
     assert result["c"][0]["c_single_control_steps_per_s"] > 0
     assert result["physics"]["torso_contacts"] is False and result["mjx"][0]["ls_iterations"] == 2
+    # XLA's buffer assignment: the timed rollout holds at least its robots' states.
+    (row,) = result["mjx"]
+    assert row["state_bytes_per_env"] > 1000
+    assert row["env_device_bytes"] >= row["num_envs"] * row["state_bytes_per_env"]
+    assert row["physics_device_bytes"] > 0 and result["failed"] == []
     # A bad setting is refused before anything runs, and the earlier results stay.
     assert cli.main([*argv, "--physics", "soles=boxes"]) == 2
     assert "env.physics.soles='boxes'" in capsys.readouterr().err
