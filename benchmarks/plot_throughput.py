@@ -7,6 +7,8 @@ against the host-side DQN loop).
 
     python benchmarks/plot_throughput.py bench_env.json docs/img/env_throughput.png
     python benchmarks/plot_throughput.py bench_train.json docs/img/train_throughput.png
+
+Several JSONs of one kind from one device (one robot a file, say) draw on one plot.
 """
 
 from __future__ import annotations
@@ -66,14 +68,41 @@ def _plot_train(ax, result: dict) -> None:
                 )
 
 
+_ROWS = {"train": ("train", "host_dqn"), "env": ("mjx", "c")}
+
+
+def merge(results: list[dict], names: list[str]) -> dict:
+    """One result from several benchmark JSONs of one kind and one device, rows concatenated.
+
+    Raises:
+        ValueError: the files mix training and environment results, or devices (named).
+    """
+    kinds = {("train" if "train" in r else "env") for r in results}
+    if len(kinds) > 1:
+        raise ValueError(f"{', '.join(names)}: training and environment results mixed")
+    devices = {r["device"] for r in results}
+    if len(devices) > 1:
+        raise ValueError(f"{', '.join(names)}: results of several devices {sorted(devices)}")
+    merged = dict(results[0])
+    for key in _ROWS[kinds.pop()]:
+        merged[key] = [row for r in results for row in r[key]]
+    return merged
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Read the JSON and write the plot."""
+    """Read the JSONs and write the plot."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("bench_json")
+    p.add_argument("bench_json", nargs="+")
     p.add_argument("out")
     args = p.parse_args(argv)
-    with open(args.bench_json) as f:
-        result = json.load(f)
+    loaded = []
+    for name in args.bench_json:
+        with open(name) as f:
+            loaded.append(json.load(f))
+    try:
+        result = merge(loaded, args.bench_json)
+    except ValueError as e:
+        p.error(str(e))
     fig, ax = plt.subplots(figsize=(7, 4.5))
     if "train" in result:
         _plot_train(ax, result)

@@ -195,23 +195,34 @@ def bench_mjx(
     return row
 
 
-def bench_c(robot: str, actions: int, rollouts: int, physics: PhysicsOptions | None = None) -> dict:
+def bench_c(
+    robot: str,
+    actions: int,
+    rollouts: int,
+    physics: PhysicsOptions | None = None,
+    repeats: int = 1,
+) -> dict:
     """MuJoCo's C engine: one thread, and ``mujoco.rollout`` over every core.
 
-    ``physics`` (default: the MJCF's) gives the C engine the same model as the MJX rows.
+    Each is timed ``repeats`` times and the best run is reported, as for MJX; every run's
+    rate is kept (``c_single_runs``, ``c_rollout_runs``: control steps per second) so the
+    baseline's spread is in the result. ``physics`` (default: the MJCF's) gives the C engine
+    the same model as the MJX rows.
     """
     spec = robots.load(robot, physics)
     m = spec.model
     rng = np.random.default_rng(0)
     targets = rng.uniform(spec.ctrl_low, spec.ctrl_high, size=(actions, spec.motors))
     d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, m.key("stand").id)
-    t = time.perf_counter()
-    for a in range(actions):
-        d.ctrl[:] = targets[a]
-        for _ in range(spec.substeps):
-            mujoco.mj_step(m, d)
-    single = actions / (time.perf_counter() - t)
+    single_runs = []
+    for _ in range(repeats):
+        mujoco.mj_resetDataKeyframe(m, d, m.key("stand").id)
+        t = time.perf_counter()
+        for a in range(actions):
+            d.ctrl[:] = targets[a]
+            for _ in range(spec.substeps):
+                mujoco.mj_step(m, d)
+        single_runs.append(actions / (time.perf_counter() - t))
 
     threads = os.cpu_count() or 1
     mujoco.mj_resetDataKeyframe(m, d, m.key("stand").id)
@@ -226,15 +237,19 @@ def bench_c(robot: str, actions: int, rollouts: int, physics: PhysicsOptions | N
     )
     datas = [mujoco.MjData(m) for _ in range(threads)]
     rollout.rollout(m, datas, init, ctrl[:, :10])  # warm the thread pool
-    t = time.perf_counter()
-    rollout.rollout(m, datas, init, ctrl)
-    multi = rollouts * actions / (time.perf_counter() - t)
+    rollout_runs = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        rollout.rollout(m, datas, init, ctrl)
+        rollout_runs.append(rollouts * actions / (time.perf_counter() - t))
     return {
         "robot": robot,
-        "c_single_control_steps_per_s": single,
-        "c_rollout_control_steps_per_s": multi,
+        "c_single_control_steps_per_s": max(single_runs),
+        "c_rollout_control_steps_per_s": max(rollout_runs),
         "c_rollout_threads": threads,
         "c_rollout_batch": rollouts,
+        "c_single_runs": single_runs,
+        "c_rollout_runs": rollout_runs,
     }
 
 
@@ -275,6 +290,7 @@ def run(args: argparse.Namespace) -> dict:
                 actions=20 if args.quick else 500,
                 rollouts=4 if args.quick else 4 * (os.cpu_count() or 1),
                 physics=physics,
+                repeats=args.repeats,
             )
         )
         print(json.dumps(base[-1]), flush=True)

@@ -104,6 +104,23 @@ def test_plot_throughput_draws_the_committed_training_sweep(tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_plot_throughput_draws_one_robot_a_file_on_one_plot(tmp_path, capsys):
+    """The H100 sweep of session 42 (a file per robot) draws both robots; mixing kinds fails."""
+    module = _script("plot_throughput")
+    sweep = ROOT / "docs" / "data" / "2026-12-21-h100" / "session42" / "train_sweep"
+    files = [sweep / "train_sweep_biped4.json", sweep / "train_sweep_biped6.json"]
+    merged = module.merge([json.loads(f.read_text()) for f in files], [str(f) for f in files])
+    assert sorted({r["robot"] for r in merged["train"]}) == ["biped4", "biped6"]
+    assert len(merged["train"]) == 6 and len(merged["host_dqn"]) == 2
+    out = tmp_path / "both.png"
+    module.main([*map(str, files), str(out)])
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    env = ROOT / "docs" / "data" / "2026-12-15-h100-bench" / "bench_env.json"
+    with pytest.raises(SystemExit):
+        module.main([str(files[0]), str(env), str(tmp_path / "mixed.png")])
+    assert "training and environment results mixed" in capsys.readouterr().err
+
+
 def test_env_benchmark_keeps_the_baselines_and_finished_rows_when_cut_short(tmp_path, monkeypatch):
     """A sweep killed mid-way (a device call's timeout) leaves its JSON with what it measured."""
     monkeypatch.setattr(bench, "bench_c", lambda robot, **_: {"robot": robot})
@@ -134,6 +151,7 @@ def test_env_benchmark_keeps_the_baselines_and_finished_rows_when_cut_short(tmp_
 def test_env_benchmark_records_the_count_that_does_not_fit_and_goes_on(tmp_path, monkeypatch):
     """Past the largest count that fits, the failure is kept in the JSON (the memory's limit)
     and the next robot's sweep still runs."""
+
     def fake_mjx(robot, n, *_):
         if robot == "biped4" and n > 4:
             raise RuntimeError("RESOURCE_EXHAUSTED: Out of memory allocating 123 bytes")

@@ -282,7 +282,9 @@ def test_bench_quick_runs_and_writes_json(tmp_path, capsys):
     assert cli.main([*argv, "--physics", "ls_iterations=2,torso_contacts=0"]) == 0
     result = json.loads(out.read_text())
     assert result["mjx"] and result["c"]
-    assert result["c"][0]["c_single_control_steps_per_s"] > 0
+    (c,) = result["c"]
+    assert c["c_single_control_steps_per_s"] == max(c["c_single_runs"]) > 0
+    assert c["c_rollout_control_steps_per_s"] == max(c["c_rollout_runs"]) > 0
     assert result["physics"]["torso_contacts"] is False and result["mjx"][0]["ls_iterations"] == 2
     # XLA's buffer assignment: the timed rollout holds at least its robots' states.
     (row,) = result["mjx"]
