@@ -488,3 +488,85 @@ def test_fall_trace_runs_the_evaluators_episodes(tmp_path):
     )
     with pytest.raises(SystemExit):
         module.main(["biped4/turn", "--goal", "0,0,90;0,0,-90"])
+
+
+class _Parsed(Exception):
+    """Raised in place of parsing, once a script's parser is built."""
+
+
+def _parser(main, argv: list[str], monkeypatch) -> argparse.ArgumentParser:
+    """The parser ``main`` builds, caught at its ``parse_args`` (nothing runs)."""
+    seen = {}
+
+    def grab(self, *_args, **_kwargs):
+        seen["parser"] = self
+        raise _Parsed
+
+    with monkeypatch.context() as m:
+        m.setattr(argparse.ArgumentParser, "parse_args", grab)
+        with pytest.raises(_Parsed):
+            main(argv)
+    return seen["parser"]
+
+
+def _invocations(text: str):
+    """(script or ``bipedrl`` subcommand, its ``--options``) of every call in a shell script."""
+    import re
+    import shlex
+
+    joined = re.sub(r"\\\n", " ", text)
+    for line in joined.splitlines():
+        line = line.split(" #", 1)[0]
+        for m in re.finditer(r"python3? (?:-m bipedrl (\w+)|benchmarks/(\w+)\.py)(.*)", line):
+            try:
+                tokens = shlex.split(m.group(3))
+            except ValueError:  # an unbalanced quote closed on a later line
+                tokens = m.group(3).split()
+            options = []
+            for t in tokens:
+                if t in ("|", "&&", ";", ")") or t.startswith((">", "2>")):
+                    break
+                if t.startswith("--"):
+                    options.append(t.split("=", 1)[0].rstrip("\"'"))
+            yield (f"bipedrl {m.group(1)}" if m.group(1) else m.group(2)), options
+
+
+def test_the_device_scripts_call_only_options_that_exist(monkeypatch):
+    """Every shell script in benchmarks/ parses, and every option it passes to `bipedrl` or to
+    a benchmark script is one that script takes: a renamed flag would cost a device call."""
+    import subprocess
+
+    from bipedrl import cli
+
+    parsers = {}
+
+    def options_of(target: str) -> set[str]:
+        if target not in parsers:
+            if target.startswith("bipedrl "):
+                root = _parser(cli.main, [target.split()[1]], monkeypatch)
+                (sub,) = [a for a in root._actions if isinstance(a, argparse._SubParsersAction)]
+                parser = sub.choices[target.split()[1]]
+            else:
+                parser = _parser(_script(target).main, [], monkeypatch)
+            parsers[target] = set(parser._option_string_actions)
+        return parsers[target]
+
+    scripts = sorted((ROOT / "benchmarks").glob("*.sh"))
+    calls = 0
+    for script in scripts:
+        subprocess.run(["bash", "-n", str(script)], check=True)
+        for target, options in _invocations(script.read_text()):
+            calls += 1
+            unknown = [o for o in options if o not in options_of(target)]
+            assert not unknown, f"{script.name}: {target} has no option {unknown}"
+    assert calls > 30  # the scripts' calls were found
+
+
+def test_invocations_are_read_across_continuation_lines():
+    text = "python3 benchmarks/env_throughput.py --envs 4 \\\n"
+    text += '  --physics "$fast" --out x.json | tee a\n'
+    text += 'python3 -m bipedrl eval "$out" --episodes 100 --json > "$out.json"  # --not-this\n'
+    assert list(_invocations(text)) == [
+        ("env_throughput", ["--envs", "--physics", "--out"]),
+        ("bipedrl eval", ["--episodes", "--json"]),
+    ]
