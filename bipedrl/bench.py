@@ -24,7 +24,7 @@ import json
 import os
 import platform
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -195,6 +195,16 @@ def bench_mjx(
     return row
 
 
+def _rates(run: Callable[[], object], steps: int, repeats: int) -> list[float]:
+    """``steps`` per second of each of ``repeats`` timed calls of ``run``."""
+    rates = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        run()
+        rates.append(steps / (time.perf_counter() - t))
+    return rates
+
+
 def bench_c(
     robot: str,
     actions: int,
@@ -214,15 +224,15 @@ def bench_c(
     rng = np.random.default_rng(0)
     targets = rng.uniform(spec.ctrl_low, spec.ctrl_high, size=(actions, spec.motors))
     d = mujoco.MjData(m)
-    single_runs = []
-    for _ in range(repeats):
+
+    def single() -> None:
         mujoco.mj_resetDataKeyframe(m, d, m.key("stand").id)
-        t = time.perf_counter()
         for a in range(actions):
             d.ctrl[:] = targets[a]
             for _ in range(spec.substeps):
                 mujoco.mj_step(m, d)
-        single_runs.append(actions / (time.perf_counter() - t))
+
+    single_runs = _rates(single, actions, repeats)
 
     threads = os.cpu_count() or 1
     mujoco.mj_resetDataKeyframe(m, d, m.key("stand").id)
@@ -237,11 +247,9 @@ def bench_c(
     )
     datas = [mujoco.MjData(m) for _ in range(threads)]
     rollout.rollout(m, datas, init, ctrl[:, :10])  # warm the thread pool
-    rollout_runs = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        rollout.rollout(m, datas, init, ctrl)
-        rollout_runs.append(rollouts * actions / (time.perf_counter() - t))
+    rollout_runs = _rates(
+        lambda: rollout.rollout(m, datas, init, ctrl), rollouts * actions, repeats
+    )
     return {
         "robot": robot,
         "c_single_control_steps_per_s": max(single_runs),
