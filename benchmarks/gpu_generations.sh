@@ -10,7 +10,9 @@
 # The robot is the teacher's when TEACHER is a shipped name (`biped6/front` trains biped6);
 # a run directory as TEACHER trains ROBOT (default biped4). EXTRA holds further options for
 # every run (session 31: `EXTRA='--set loop.eval_mirror=mean'` chooses each best under the
-# `mean` mirror rule, by which biped6's `turn` and `sideways` walk best).
+# `mean` mirror rule, by which biped6's `turn` and `sideways` walk best). Without it, each run
+# chooses its best under the mirror and stand rules its teacher acts by (its `policy.json`,
+# else its run's `loop.eval_mirror` and `loop.eval_stand`; session 43).
 #
 #   bash benchmarks/gpu_generations.sh OUT SECONDS TEACHER TASK [TASK ...]
 #   e.g. bash benchmarks/gpu_generations.sh /tmp/r/gen 420 biped4/three front_back sideways
@@ -25,10 +27,19 @@ robot=${ROBOT:-biped4}
 case $teacher in biped4/* | biped6/*) [ -d "$teacher" ] || robot=${teacher%%/*} ;; esac
 common="--preset gpu --robot $robot --set dqn.absorbing_terminal=true --set dqn.mirror=true \
  --set env.physics.torso_contacts=false --set env.observation=rich \
- --set dqn.learning_rate=${LR:-3e-5} ${EXTRA:-}"
+ --set dqn.learning_rate=${LR:-3e-5}"
+policies=$(dirname "$0")/../bipedrl/policies
 runs=()
 for task in "$@"; do
+  from=${teacher//\{task\}/$task} dir=$policies/${teacher//\{task\}/$task}
+  [ -d "$from" ] && dir=$from
+  rules=$(python3 -c 'import json, pathlib, sys
+d = pathlib.Path(sys.argv[1])
+rule = json.loads((d / "config.json").read_text())["loop"]
+spec = json.loads((d / "policy.json").read_text()) if (d / "policy.json").is_file() else {}
+print(spec.get("mirror", rule["eval_mirror"]), spec.get("stand", rule.get("eval_stand", "off")))' "$dir") || exit
+  read -r mirror stand <<<"$rules"
   stage="{\"task\": \"$task\", \"total_steps\": 2000000000, \"init_from_teacher\": true, \"handover_steps\": ${HANDOVER:-20000000}}"
-  runs+=("$task" "$common --task $task --set teacher=${teacher//\{task\}/$task} --set 'stages=[$stage]'")
+  runs+=("$task" "$common --set loop.eval_mirror=$mirror --set loop.eval_stand=$stand ${EXTRA:-} --task $task --set teacher=$from --set 'stages=[$stage]'")
 done
 bash "$(dirname "$0")/train_parallel.sh" "$out" "$seconds" 100 "${runs[@]}"
