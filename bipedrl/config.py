@@ -70,6 +70,12 @@ class DQNConfig:
         epsilon_end: exploration rate after the decay.
         epsilon_decay_steps: transitions over which epsilon falls linearly; 0 jumps to the end.
         random_steps: transitions of uniformly random actions first (paper: 50,000).
+        teacher_margin: weight of DQfD's large-margin loss on a teacher's greedy actions
+            (:func:`bipedrl.dqn.margin_loss`), added to the TD loss wherever a stage has a
+            teacher; 0 leaves it out. It holds the teacher's choices ahead of the others by
+            ``teacher_gap`` unless the TD loss pays for changing them.
+        teacher_gap: that margin, in the Q-values' units (the reward's, times ``1 / (1 -
+            gamma)`` at most).
     """
 
     hidden: tuple[int, ...] = (250, 250)
@@ -94,6 +100,8 @@ class DQNConfig:
     epsilon_end: float = 0.05
     epsilon_decay_steps: int = 200_000
     random_steps: int = 50_000
+    teacher_margin: float = 0.0
+    teacher_gap: float = 1.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.hidden, tuple):
@@ -121,6 +129,8 @@ class DQNConfig:
         _validate.number("dqn.epsilon_end", self.epsilon_end, low=0.0, high=1.0)
         _validate.number("dqn.epsilon_decay_steps", self.epsilon_decay_steps, low=0, integer=True)
         _validate.number("dqn.random_steps", self.random_steps, low=0, integer=True)
+        _validate.number("dqn.teacher_margin", self.teacher_margin, low=0.0)
+        _validate.number("dqn.teacher_gap", self.teacher_gap, low=0.0, low_open=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -326,6 +336,12 @@ class TrainConfig:
             raise ValueError(
                 "stages[0].init_from_teacher=True needs teacher=POLICY: the first stage has no "
                 "stage before it to learn from"
+            )
+        if self.dqn.teacher_margin > 0 and not self.teacher and len(self.stages) < 2:
+            raise ValueError(
+                f"dqn.teacher_margin={self.dqn.teacher_margin!r} needs a teacher: name one with "
+                "teacher=POLICY, or give stages after the first (each learns from the one "
+                "before it)"
             )
 
     def stage_plan(self) -> tuple[StageConfig, ...]:

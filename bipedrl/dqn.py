@@ -101,6 +101,26 @@ def td_loss(
     return per_sample.mean(), aux
 
 
+def margin_loss(q: jax.Array, a_e: jax.Array, gap: float) -> jax.Array:
+    """DQfD's large-margin loss (Hester et al., 2018) of joint-action values.
+
+    ``mean_b [max_a (Q(s, a) + gap * (a != a_e)) - Q(s, a_e)]``: zero for a row whose
+    expert action ``a_e`` leads every other action by at least ``gap``, otherwise how far
+    the best rival comes past that margin.
+
+    Args:
+        q: joint-action values, ``(B, A)``.
+        a_e: the expert's (teacher's) joint actions, int ``(B,)``.
+        gap: the margin, in the values' units (``> 0``).
+
+    Returns:
+        The mean loss, a scalar.
+    """
+    rivals = q + gap * (jnp.arange(q.shape[-1]) != a_e[:, None])
+    q_e = jnp.take_along_axis(q, a_e[:, None], axis=-1)[:, 0]
+    return (jnp.max(rivals, axis=-1) - q_e).mean()
+
+
 def epsilon(cfg: DQNConfig, transitions: jax.Array | int) -> jax.Array:
     """Exploration rate after ``transitions`` transitions; jittable.
 
@@ -153,9 +173,11 @@ class Learner(NamedTuple):
 
     Attributes:
         init: ``(key, obs_example (B, D)) -> DQNState``, target equal to online.
-        update: ``(state, batch: replay.Batch) -> (state, metrics)``, one gradient step and
-            target update; metrics are float32 scalars ``loss``, ``q_mean``, ``td_abs_mean``,
-            ``grad_norm``.
+        update: ``(state, batch: replay.Batch, teacher=None) -> (state, metrics)``, one
+            gradient step and target update; metrics are float32 scalars ``loss``,
+            ``q_mean``, ``td_abs_mean``, ``grad_norm``, and with a teacher's parameters and
+            ``teacher_margin > 0`` also ``margin_loss`` and ``teacher_agreement`` (the share
+            of the batch on which the online greedy action is the teacher's).
         act: ``(params, obs (B, D), key, epsilon) -> (B,) int32``, epsilon-greedy
             (:func:`explore`): with probability ``epsilon`` a uniformly random joint action.
         greedy: ``(params, obs (B, D)) -> (B,) int32``.
@@ -164,7 +186,7 @@ class Learner(NamedTuple):
     """
 
     init: Callable[[jax.Array, jax.Array], DQNState]
-    update: Callable[[DQNState, replay.Batch], tuple[DQNState, dict[str, jax.Array]]]
+    update: Callable[..., tuple[DQNState, dict[str, jax.Array]]]
     act: ActFn
     greedy: Callable[[Params, jax.Array], jax.Array]
     q_values: Callable[[Params, jax.Array], jax.Array]
@@ -223,7 +245,7 @@ def make_learner(
         )
 
     def loss_fn(
-        online: Params, target: Params, batch: replay.Batch
+        online: Params, target: Params, batch: replay.Batch, teacher: Params | None
     ) -> tuple[jax.Array, dict[str, jax.Array]]:
         batch_size = batch.obs.shape[0]
         if cfg.double_q:
@@ -234,7 +256,7 @@ def make_learner(
         else:
             q_tm1, q_t_selector = apply(online, batch.obs), None
         q_t = apply(target, batch.next_obs)
-        return td_loss(
+        loss, aux = td_loss(
             q_tm1,
             batch.action,
             batch.reward,
@@ -246,10 +268,22 @@ def make_learner(
             loss=cfg.loss,
             huber_delta=cfg.huber_delta,
         )
+        if teacher is None or cfg.teacher_margin == 0:
+            return loss, aux
+        taught = networks.greedy(apply(teacher, batch.obs), cfg.head)
+        q_joint = networks.action_values(q_tm1, cfg.head)
+        margin = margin_loss(q_joint, taught, cfg.teacher_gap)
+        agree = (networks.greedy(q_tm1, cfg.head) == taught).mean()
+        aux = {**aux, "margin_loss": margin, "teacher_agreement": agree}
+        return loss + cfg.teacher_margin * margin, aux
 
-    def update(state: DQNState, batch: replay.Batch) -> tuple[DQNState, dict[str, jax.Array]]:
+    def update(
+        state: DQNState, batch: replay.Batch, teacher: Params | None = None
+    ) -> tuple[DQNState, dict[str, jax.Array]]:
         online, target = state.params.online, state.params.target
-        (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(online, target, batch)
+        (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(
+            online, target, batch, teacher
+        )
         if axis_name is not None:
             loss, aux, grads = jax.lax.pmean((loss, aux, grads), axis_name)
         steps, opt_state = optimiser.update(grads, state.opt_state, online)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import itertools
 
@@ -246,6 +247,45 @@ def test_polyak_target_moves_by_tau():
         state.params.online,
         old_target,
     )
+
+
+def test_margin_loss_is_how_far_a_rival_comes_past_the_gap():
+    q = jnp.array([[3.0, 1.0, 0.5], [1.0, 2.5, 2.0], [0.0, 0.2, 0.0]])
+    expert = jnp.array([0, 1, 0])
+    # Row 0: the expert leads by 2 >= gap, no loss. Row 1: the rival at 2.0 comes 0.5 past
+    # the margin (2.0 + 1 - 2.5). Row 2: the rival at 0.2 comes 1.2 past (0.2 + 1 - 0).
+    assert float(dqn.margin_loss(q, expert, 1.0)) == pytest.approx((0 + 0.5 + 1.2) / 3)
+    assert float(dqn.margin_loss(q, expert, 0.1)) == pytest.approx((0 + 0 + 0.3) / 3)
+
+
+@pytest.mark.parametrize("head", networks.HEADS)
+def test_the_margin_loss_makes_the_greedy_actions_the_teachers(head):
+    """With ``teacher_margin`` an update given a teacher's parameters pulls the online greedy
+    actions to the teacher's on the batch; without the teacher, or at weight 0, no margin."""
+    base = dataclasses.replace(CONFIGS[head], teacher_margin=10.0, teacher_gap=0.5)
+    learner = dqn.make_learner(base, NUM_ACTIONS, MOTORS)
+    state = jax.jit(learner.init)(jax.random.key(0), _batch().obs)
+    teacher = jax.jit(learner.init)(jax.random.key(7), _batch().obs).params.online
+    update = jax.jit(learner.update)
+    batch = _batch(discount=0.0)
+    _, first = update(state, batch, teacher)
+    assert set(first) == {
+        "loss",
+        "q_mean",
+        "td_abs_mean",
+        "grad_norm",
+        "margin_loss",
+        "teacher_agreement",
+    }
+    assert float(first["teacher_agreement"]) < 0.5 and float(first["margin_loss"]) > 0
+    for _ in range(60):
+        state, metrics = update(state, batch, teacher)
+    assert float(metrics["teacher_agreement"]) == 1.0
+    assert float(metrics["margin_loss"]) < 0.1 * float(first["margin_loss"])
+    # No teacher given: the plain TD update, whatever the weight.
+    assert "margin_loss" not in update(state, batch)[1]
+    off = dqn.make_learner(dataclasses.replace(base, teacher_margin=0.0), NUM_ACTIONS, MOTORS)
+    assert "margin_loss" not in jax.jit(off.update)(state, batch, teacher)[1]
 
 
 @pytest.mark.parametrize("head", networks.HEADS)

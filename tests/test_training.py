@@ -382,6 +382,28 @@ def test_a_saved_policy_teaches_the_first_stage(chain_run, ensemble_dir, tmp_pat
     assert all(jax.tree.leaves(same))
 
 
+def test_a_fresh_network_imitates_its_teacher_through_the_margin_loss(chain_run, tmp_path):
+    """``dqn.teacher_margin``: a fresh network learning only from its teacher's own actions
+    (no noise, the teacher acting throughout) is held to them by the margin loss, and the
+    metrics report how often its greedy action is the teacher's."""
+    teacher_dir, _ = chain_run
+    base = _cfg()
+    cfg = config.TrainConfig(
+        dqn=dataclasses.replace(base.dqn, teacher_margin=1.0, teacher_gap=0.5),
+        replay=base.replay,
+        loop=dataclasses.replace(base.loop, eval_every=2000),
+        stages=(config.StageConfig("front", 2000, teacher_epsilon=0.0),),
+        teacher=str(teacher_dir),
+    )
+    results = training.train(cfg, tmp_path / "margin", env=ChainEnv(CHAIN), progress=False)
+    assert results[0].best["eval/success_rate"] == 1.0
+    rows = [r for r in _rows(tmp_path / "margin") if r.get("train/updated", 0) > 0]
+    assert rows and rows[-1]["train/teacher_agreement"] > 0.9
+    assert rows[-1]["train/margin_loss"] < rows[0]["train/margin_loss"]
+    with pytest.raises(ValueError, match="dqn.teacher_margin=1.0 needs a teacher"):
+        config.TrainConfig(dqn=cfg.dqn)
+
+
 def test_the_learner_takes_over_at_the_handover_at_epsilon_end(chain_run, tmp_path):
     """After ``handover_steps`` the learner acts at ``dqn.epsilon_end``, not on the schedule,
     and the metrics report the rate that acted: the teacher's before, the learner's after."""
