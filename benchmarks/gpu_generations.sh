@@ -20,6 +20,8 @@
 #          bash benchmarks/gpu_generations.sh runs/b6gen2 400 'runs/b6gen/{task}' turn
 #        ROBOT=biped6 LR=1.5e-5 HANDOVER=10000000 EXTRA='--set loop.eval_mirror=mean' \
 #          bash benchmarks/gpu_generations.sh runs/b6gen3 380 'biped6/{task}' turn sideways
+#        ROBOT=biped6 LR=1e-5 HANDOVER=16000 EXTRA='--set dqn.teacher_margin=1.0' \
+#          bash benchmarks/gpu_generations.sh runs/b6gen4 400 'biped6/{task}' far three
 set -u
 out=$1 seconds=$2 teacher=$3
 shift 3
