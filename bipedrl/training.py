@@ -274,6 +274,8 @@ def make_chunk(
             batch = batch._replace(obs=unpack(batch.obs), next_obs=unpack(batch.next_obs))
             if mirror is not None:
                 batch = symmetry.mirror_batch(batch, k_flip, mirror)
+            if margin_params is None:  # the plain update, as a wrapped learner may expect
+                return learner.update(ls, batch)
             return learner.update(ls, batch, margin_params)
 
         ls, m = jax.lax.scan(one, learner_state, jax.random.split(key, d.updates_per_step))
