@@ -30,16 +30,11 @@ case $teacher in biped4/* | biped6/*) [ -d "$teacher" ] || robot=${teacher%%/*} 
 common="--preset gpu --robot $robot --set dqn.absorbing_terminal=true --set dqn.mirror=true \
  --set env.physics.torso_contacts=false --set env.observation=rich \
  --set dqn.learning_rate=${LR:-3e-5}"
-policies=$(dirname "$0")/../bipedrl/policies
 runs=()
 for task in "$@"; do
-  from=${teacher//\{task\}/$task} dir=$policies/${teacher//\{task\}/$task}
-  [ -d "$from" ] && dir=$from
-  rules=$(python3 -c 'import json, pathlib, sys
-d = pathlib.Path(sys.argv[1])
-rule = json.loads((d / "config.json").read_text())["loop"]
-spec = json.loads((d / "policy.json").read_text()) if (d / "policy.json").is_file() else {}
-print(spec.get("mirror", rule["eval_mirror"]), spec.get("stand", rule.get("eval_stand", "off")))' "$dir") || exit
+  from=${teacher//\{task\}/$task}
+  rules=$(python3 -c 'import sys; from bipedrl.policy import load_policy
+p = load_policy(sys.argv[1], ensemble=False); print(p.mirror, p.stand)' "$from") || exit
   read -r mirror stand <<<"$rules"
   stage="{\"task\": \"$task\", \"total_steps\": 2000000000, \"init_from_teacher\": true, \"handover_steps\": ${HANDOVER:-20000000}}"
   runs+=("$task" "$common --set loop.eval_mirror=$mirror --set loop.eval_stand=$stand ${EXTRA:-} --task $task --set teacher=$from --set 'stages=[$stage]'")

@@ -265,7 +265,7 @@ def make_chunk(
     pack, unpack = obs_storage(env, cfg.replay.compact_obs)
 
     def updates(
-        learner_state: dqn.DQNState, buffer: replay.ReplayState, key: jax.Array, margin_params: Any
+        learner_state: dqn.DQNState, buffer: replay.ReplayState, key: jax.Array, teacher_params: Any
     ):
         def one(ls: dqn.DQNState, k: jax.Array):
             if mirror is not None:
@@ -274,9 +274,7 @@ def make_chunk(
             batch = batch._replace(obs=unpack(batch.obs), next_obs=unpack(batch.next_obs))
             if mirror is not None:
                 batch = symmetry.mirror_batch(batch, k_flip, mirror)
-            if margin_params is None:  # the plain update, as a wrapped learner may expect
-                return learner.update(ls, batch)
-            return learner.update(ls, batch, margin_params)
+            return learner.update(ls, batch, teacher_params)
 
         ls, m = jax.lax.scan(one, learner_state, jax.random.split(key, d.updates_per_step))
         return ls, jax.tree.map(jnp.mean, m)
@@ -287,8 +285,8 @@ def make_chunk(
         here = jax.lax.axis_index(distributed.AXIS)
         k_act, k_teach, k_reset, k_upd = (jax.random.fold_in(k, here) for k in local)
         obs = s.env_state.obs
-        # The teacher whose greedy actions the margin loss holds (dqn.teacher_margin).
-        margin_teacher = teacher_params if teacher and d.teacher_margin > 0 else None
+        # The teacher's parameters for the update too (its margin loss, dqn.teacher_margin).
+        taught_by = teacher_params if teacher else None
         if teacher:
             taught = act_by(teacher_params, obs, k_teach, stage.teacher_epsilon)
             handed = (stage.handover_steps > 0) & (s.transitions >= stage.handover_steps)
@@ -322,11 +320,11 @@ def make_chunk(
         ready = buffer.filled * cfg.loop.num_envs >= starts
         zero_metrics = jax.tree.map(
             lambda x: jnp.zeros(x.shape, x.dtype),
-            jax.eval_shape(updates, s.learner, buffer, k_upd, margin_teacher)[1],
+            jax.eval_shape(updates, s.learner, buffer, k_upd, taught_by)[1],
         )
         learner_state, m = jax.lax.cond(
             ready,
-            lambda: updates(s.learner, buffer, k_upd, margin_teacher),
+            lambda: updates(s.learner, buffer, k_upd, taught_by),
             lambda: (s.learner, zero_metrics),
         )
         metric = lambda name: jnp.sum(nxt.metrics.get(name, jnp.zeros_like(nxt.reward)) * done)  # noqa: E731

@@ -556,9 +556,9 @@ def test_compact_obs_shrinks_the_buffer_and_the_learner_still_sees_float32(
     learner = dqn.make_learner(cfg.dqn, env.num_actions, env.motors, axis_name=distributed.AXIS)
     seen = []
 
-    def update(state, batch):
+    def update(state, batch, teacher=None):
         seen.append((batch.obs.shape, batch.obs.dtype, batch.next_obs.shape))
-        return learner.update(state, batch)
+        return learner.update(state, batch, teacher)
 
     watched = learner._replace(update=update)
     chunk = training.make_chunk(env, watched, cfg, cfg.stage_plan()[0], teacher=False)
