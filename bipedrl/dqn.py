@@ -173,9 +173,11 @@ class Learner(NamedTuple):
 
     Attributes:
         init: ``(key, obs_example (B, D)) -> DQNState``, target equal to online.
-        update: ``(state, batch: replay.Batch, teacher=None) -> (state, metrics)``, one
-            gradient step and target update; metrics are float32 scalars ``loss``,
-            ``q_mean``, ``td_abs_mean``, ``grad_norm``, and with a teacher's parameters and
+        update: ``(state, batch: replay.Batch, taught=None) -> (state, metrics)``, one
+            gradient step and target update; ``taught`` is a teacher's joint actions on
+            ``batch.obs``, int ``(B,)``, by whatever rule the teacher acts (the training loop
+            passes :func:`bipedrl.training.teacher_actions`). Metrics are float32 scalars
+            ``loss``, ``q_mean``, ``td_abs_mean``, ``grad_norm``, and with ``taught`` and
             ``teacher_margin > 0`` also ``margin_loss`` and ``teacher_agreement`` (the share
             of the batch on which the online greedy action is the teacher's).
         act: ``(params, obs (B, D), key, epsilon) -> (B,) int32``, epsilon-greedy
@@ -245,7 +247,7 @@ def make_learner(
         )
 
     def loss_fn(
-        online: Params, target: Params, batch: replay.Batch, teacher: Params | None
+        online: Params, target: Params, batch: replay.Batch, taught: jax.Array | None
     ) -> tuple[jax.Array, dict[str, jax.Array]]:
         batch_size = batch.obs.shape[0]
         if cfg.double_q:
@@ -268,9 +270,8 @@ def make_learner(
             loss=cfg.loss,
             huber_delta=cfg.huber_delta,
         )
-        if teacher is None or cfg.teacher_margin == 0:
+        if taught is None or cfg.teacher_margin == 0:
             return loss, aux
-        taught = networks.greedy(apply(teacher, batch.obs), cfg.head)
         q_joint = networks.action_values(q_tm1, cfg.head)
         margin = margin_loss(q_joint, taught, cfg.teacher_gap)
         agree = (networks.greedy(q_tm1, cfg.head) == taught).mean()
@@ -278,11 +279,11 @@ def make_learner(
         return loss + cfg.teacher_margin * margin, aux
 
     def update(
-        state: DQNState, batch: replay.Batch, teacher: Params | None = None
+        state: DQNState, batch: replay.Batch, taught: jax.Array | None = None
     ) -> tuple[DQNState, dict[str, jax.Array]]:
         online, target = state.params.online, state.params.target
         (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(
-            online, target, batch, teacher
+            online, target, batch, taught
         )
         if axis_name is not None:
             loss, aux, grads = jax.lax.pmean((loss, aux, grads), axis_name)

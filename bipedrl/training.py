@@ -200,6 +200,18 @@ def judged_q_values(env: Env, learner: dqn.Learner, loop: LoopConfig) -> evaluat
         raise ValueError(f"loop.eval_stand={loop.eval_stand!r}: {e}") from None
 
 
+def teacher_actions(
+    env: Env, learner: dqn.Learner, loop: LoopConfig
+) -> Callable[[Any, jax.Array], jax.Array]:
+    """The teacher's greedy joint actions the margin loss (``dqn.teacher_margin``) holds the
+    learner to: ``(teacher_params, obs (B, D)) -> (B,) int32``, the argmax of
+    :func:`judged_q_values`, so by the mirror and stand rules the run is judged by
+    (``loop.eval_mirror``, ``loop.eval_stand``; :mod:`benchmarks`' generations set them to
+    the teacher's own) rather than the teacher's network alone."""
+    q_values = judged_q_values(env, learner, loop)
+    return lambda params, obs: jnp.argmax(q_values(params, obs), axis=-1).astype(jnp.int32)
+
+
 def behaviour(env: Env, learner: dqn.Learner, loop: LoopConfig) -> dqn.ActFn:
     """The epsilon-greedy policy by which a run's robots collect transitions, learner and
     teacher alike: ``(params, obs (B, D), key, epsilon) -> (B,) int32``. The network alone
@@ -262,6 +274,7 @@ def make_chunk(
 
     mirror = _mirror_of(env) if d.mirror else None
     act_by = behaviour(env, learner, cfg.loop)
+    teach = teacher_actions(env, learner, cfg.loop) if teacher and d.teacher_margin > 0 else None
     pack, unpack = obs_storage(env, cfg.replay.compact_obs)
 
     def updates(
@@ -274,7 +287,8 @@ def make_chunk(
             batch = batch._replace(obs=unpack(batch.obs), next_obs=unpack(batch.next_obs))
             if mirror is not None:
                 batch = symmetry.mirror_batch(batch, k_flip, mirror)
-            return learner.update(ls, batch, teacher_params)
+            taught = None if teach is None else teach(teacher_params, batch.obs)
+            return learner.update(ls, batch, taught)
 
         ls, m = jax.lax.scan(one, learner_state, jax.random.split(key, d.updates_per_step))
         return ls, jax.tree.map(jnp.mean, m)
@@ -285,8 +299,6 @@ def make_chunk(
         here = jax.lax.axis_index(distributed.AXIS)
         k_act, k_teach, k_reset, k_upd = (jax.random.fold_in(k, here) for k in local)
         obs = s.env_state.obs
-        # The teacher's parameters for the update too (its margin loss, dqn.teacher_margin).
-        taught_by = teacher_params if teacher else None
         if teacher:
             taught = act_by(teacher_params, obs, k_teach, stage.teacher_epsilon)
             handed = (stage.handover_steps > 0) & (s.transitions >= stage.handover_steps)
@@ -320,11 +332,11 @@ def make_chunk(
         ready = buffer.filled * cfg.loop.num_envs >= starts
         zero_metrics = jax.tree.map(
             lambda x: jnp.zeros(x.shape, x.dtype),
-            jax.eval_shape(updates, s.learner, buffer, k_upd, taught_by)[1],
+            jax.eval_shape(updates, s.learner, buffer, k_upd, teacher_params)[1],
         )
         learner_state, m = jax.lax.cond(
             ready,
-            lambda: updates(s.learner, buffer, k_upd, taught_by),
+            lambda: updates(s.learner, buffer, k_upd, teacher_params),
             lambda: (s.learner, zero_metrics),
         )
         metric = lambda name: jnp.sum(nxt.metrics.get(name, jnp.zeros_like(nxt.reward)) * done)  # noqa: E731
@@ -365,7 +377,7 @@ def make_chunk(
         out["epsilon"] = per_step["epsilon"][-1]
         # Losses averaged only over the steps that updated.
         w = per_step["updated"]
-        for k in ("loss", "q_mean", "td_abs_mean", "grad_norm"):
+        for k in ("loss", "q_mean", "td_abs_mean", "grad_norm", "margin_loss", "teacher_agreement"):
             if k in per_step:
                 out[k] = jnp.sum(per_step[k] * w) / jnp.maximum(jnp.sum(w), 1.0)
         return s, out

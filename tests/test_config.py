@@ -215,6 +215,8 @@ def test_overrides_leave_the_original_alone():
         ("env.goals=1,2,3,4", r"env\.goals='1,2,3,4' cannot be read"),
         ("dqn.gamma", r"key=value"),
         ("dqn.gamma=2.0", r"dqn\.gamma=2\.0 is out of range"),
+        ("dqn.teacher_margin=-1", r"dqn\.teacher_margin=-1\.0 is out of range"),
+        ("dqn.teacher_gap=0", r"dqn\.teacher_gap=0\.0 is out of range"),
     ],
 )
 def test_bad_overrides_name_the_key(override, message):

@@ -260,15 +260,16 @@ def test_margin_loss_is_how_far_a_rival_comes_past_the_gap():
 
 @pytest.mark.parametrize("head", networks.HEADS)
 def test_the_margin_loss_makes_the_greedy_actions_the_teachers(head):
-    """With ``teacher_margin`` an update given a teacher's parameters pulls the online greedy
-    actions to the teacher's on the batch; without the teacher, or at weight 0, no margin."""
+    """With ``teacher_margin`` an update given a teacher's actions pulls the online greedy
+    actions to them on the batch; without them, or at weight 0, no margin."""
     base = dataclasses.replace(CONFIGS[head], teacher_margin=10.0, teacher_gap=0.5)
     learner = dqn.make_learner(base, NUM_ACTIONS, MOTORS)
     state = jax.jit(learner.init)(jax.random.key(0), _batch().obs)
     teacher = jax.jit(learner.init)(jax.random.key(7), _batch().obs).params.online
     update = jax.jit(learner.update)
     batch = _batch(discount=0.0)
-    _, first = update(state, batch, teacher)
+    taught = jax.jit(learner.greedy)(teacher, batch.obs)  # its joint actions, (B,)
+    _, first = update(state, batch, taught)
     assert set(first) == {
         "loss",
         "q_mean",
@@ -279,13 +280,13 @@ def test_the_margin_loss_makes_the_greedy_actions_the_teachers(head):
     }
     assert float(first["teacher_agreement"]) < 0.5 and float(first["margin_loss"]) > 0
     for _ in range(60):
-        state, metrics = update(state, batch, teacher)
+        state, metrics = update(state, batch, taught)
     assert float(metrics["teacher_agreement"]) == 1.0
     assert float(metrics["margin_loss"]) < 0.1 * float(first["margin_loss"])
     # No teacher given: the plain TD update, whatever the weight.
     assert "margin_loss" not in update(state, batch)[1]
     off = dqn.make_learner(dataclasses.replace(base, teacher_margin=0.0), NUM_ACTIONS, MOTORS)
-    assert "margin_loss" not in jax.jit(off.update)(state, batch, teacher)[1]
+    assert "margin_loss" not in jax.jit(off.update)(state, batch, taught)[1]
 
 
 @pytest.mark.parametrize("head", networks.HEADS)

@@ -140,8 +140,8 @@ def test_nonfinite_parameters_stop_training_and_keep_the_last_good_checkpoints(
     def poisoned(*args, **kw):
         learner = make(*args, **kw)
 
-        def update(ls, batch, teacher=None):
-            new, m = learner.update(ls, batch, teacher)
+        def update(ls, batch, taught=None):
+            new, m = learner.update(ls, batch, taught)
             nan = lambda p: jnp.where(new.updates > poison_after, jnp.nan, p)  # noqa: E731
             params = new.params.replace(online=jax.tree.map(nan, new.params.online))
             return new.replace(params=params), m

@@ -149,6 +149,30 @@ def test_evaluations_mirror_only_a_biped():
         training.eval_q_values(ChainEnv(CHAIN), learner, "mean")
 
 
+def test_the_teachers_actions_for_the_margin_follow_its_mirror_and_stand_rules():
+    """:func:`training.teacher_actions` is the greedy action of the policy a run is judged
+    by: the network alone under ``off``, otherwise the mirror rule's (and the stand rule's),
+    which on a biped differ from the network's own on some states."""
+    env = make_env("biped4", "front")
+    learner = dqn.make_learner(
+        dataclasses.replace(_cfg().dqn, hidden=(16,)), env.num_actions, env.motors
+    )
+    obs = jnp.asarray(
+        np.random.default_rng(0).integers(-1, 2, (256, env.observation_size)), jnp.int8
+    )
+    params = learner.init(jax.random.key(3), obs).params.online
+    off = dataclasses.replace(_cfg().loop, eval_mirror="off", eval_stand="off")
+    raw = training.teacher_actions(env, learner, off)(params, obs)
+    np.testing.assert_array_equal(raw, learner.greedy(params, obs))
+    for rules in ({"eval_mirror": "mean"}, {"eval_mirror": "mean", "eval_stand": "hold"}):
+        loop = dataclasses.replace(off, **rules)
+        taught = training.teacher_actions(env, learner, loop)(params, obs)
+        assert taught.shape == (256,) and taught.dtype == jnp.int32
+        judged = training.judged_q_values(env, learner, loop)(params, obs)
+        np.testing.assert_array_equal(taught, jnp.argmax(judged, axis=-1))
+        assert bool(jnp.any(taught != raw)), f"{rules} acts as the network alone"
+
+
 def test_evaluations_stand_by_loop_eval_stand_only_on_a_biped():
     loop = dataclasses.replace(_cfg().loop, eval_stand="hold")
     learner = dqn.make_learner(_cfg().dqn, 3, 0)
@@ -382,11 +406,22 @@ def test_a_saved_policy_teaches_the_first_stage(chain_run, ensemble_dir, tmp_pat
     assert all(jax.tree.leaves(same))
 
 
-def test_a_fresh_network_imitates_its_teacher_through_the_margin_loss(chain_run, tmp_path):
+def test_a_fresh_network_imitates_its_teacher_through_the_margin_loss(
+    chain_run, tmp_path, monkeypatch
+):
     """``dqn.teacher_margin``: a fresh network learning only from its teacher's own actions
-    (no noise, the teacher acting throughout) is held to them by the margin loss, and the
-    metrics report how often its greedy action is the teacher's."""
+    (no noise, the teacher acting throughout) is held to them by the margin loss, the
+    teacher's actions coming from :func:`training.teacher_actions` (its judged rules), and
+    the metrics report how often its greedy action is the teacher's."""
     teacher_dir, _ = chain_run
+    built = []
+    real = training.teacher_actions
+
+    def spy(env, learner, loop):
+        built.append(loop)
+        return real(env, learner, loop)
+
+    monkeypatch.setattr(training, "teacher_actions", spy)
     base = _cfg()
     cfg = config.TrainConfig(
         dqn=dataclasses.replace(base.dqn, teacher_margin=1.0, teacher_gap=0.5),
@@ -397,8 +432,10 @@ def test_a_fresh_network_imitates_its_teacher_through_the_margin_loss(chain_run,
     )
     results = training.train(cfg, tmp_path / "margin", env=ChainEnv(CHAIN), progress=False)
     assert results[0].best["eval/success_rate"] == 1.0
+    assert built == [cfg.loop], "the loop takes the teacher's actions by the run's rules"
     rows = [r for r in _rows(tmp_path / "margin") if r.get("train/updated", 0) > 0]
     assert rows and rows[-1]["train/teacher_agreement"] > 0.9
+    assert rows[0]["train/teacher_agreement"] < rows[-1]["train/teacher_agreement"]
     assert rows[-1]["train/margin_loss"] < rows[0]["train/margin_loss"]
     with pytest.raises(ValueError, match="dqn.teacher_margin=1.0 needs a teacher"):
         config.TrainConfig(dqn=cfg.dqn)
@@ -556,9 +593,9 @@ def test_compact_obs_shrinks_the_buffer_and_the_learner_still_sees_float32(
     learner = dqn.make_learner(cfg.dqn, env.num_actions, env.motors, axis_name=distributed.AXIS)
     seen = []
 
-    def update(state, batch, teacher=None):
+    def update(state, batch, taught=None):
         seen.append((batch.obs.shape, batch.obs.dtype, batch.next_obs.shape))
-        return learner.update(state, batch, teacher)
+        return learner.update(state, batch, taught)
 
     watched = learner._replace(update=update)
     chunk = training.make_chunk(env, watched, cfg, cfg.stage_plan()[0], teacher=False)
