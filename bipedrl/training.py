@@ -206,8 +206,8 @@ def teacher_actions(
     """The teacher's greedy joint actions the margin loss (``dqn.teacher_margin``) holds the
     learner to: ``(teacher_params, obs (B, D)) -> (B,) int32``, the argmax of
     :func:`judged_q_values`, so by the mirror and stand rules the run is judged by
-    (``loop.eval_mirror``, ``loop.eval_stand``; :mod:`benchmarks`' generations set them to
-    the teacher's own) rather than the teacher's network alone."""
+    (``loop.eval_mirror``, ``loop.eval_stand``; ``benchmarks/gpu_generations.sh`` sets them
+    to the teacher's own) rather than the teacher's network alone."""
     q_values = judged_q_values(env, learner, loop)
     return lambda params, obs: jnp.argmax(q_values(params, obs), axis=-1).astype(jnp.int32)
 
