@@ -282,8 +282,13 @@ class TrainConfig:
             one: a generation that starts from a saved one. It must have this run's robot,
             observation and network (``dqn.hidden``, ``dqn.head``, ``dqn.layer_norm``); it is
             loaded when the first stage starts; of an ensemble policy, the folder's own network
-            teaches (:func:`bipedrl.policy.load_policy` with ``ensemble=False``). ``""``: the
-            first stage has no teacher.
+            teaches (:func:`bipedrl.policy.load_policy` with ``ensemble=False``) unless
+            ``teacher_ensemble``. ``""``: the first stage has no teacher.
+        teacher_ensemble: of an ensemble ``teacher``, all its networks teach: the mean of their
+            action values (:func:`bipedrl.policy.ensemble_q`) acts before the handover and
+            gives the margin loss its actions (``dqn.teacher_margin``), so that one network
+            learns the policy the ensemble ships as; ``init_from_teacher`` still starts from
+            the folder's own network. A one-network teacher teaches as without it.
     """
 
     env: EnvConfig = dataclasses.field(default_factory=EnvConfig)
@@ -292,6 +297,7 @@ class TrainConfig:
     loop: LoopConfig = dataclasses.field(default_factory=LoopConfig)
     stages: tuple[StageConfig, ...] = ()
     teacher: str = ""
+    teacher_ensemble: bool = False
 
     def __post_init__(self) -> None:
         for name, kind in (
@@ -332,6 +338,9 @@ class TrainConfig:
                 )
         if not isinstance(self.teacher, str):
             raise ValueError(f"teacher={self.teacher!r} must be a policy name or a run directory")
+        _validate.boolean("teacher_ensemble", self.teacher_ensemble)
+        if self.teacher_ensemble and not self.teacher:
+            raise ValueError("teacher_ensemble=True needs teacher=POLICY: an ensemble to teach")
         if self.stages and self.stages[0].init_from_teacher and not self.teacher:
             raise ValueError(
                 "stages[0].init_from_teacher=True needs teacher=POLICY: the first stage has no "

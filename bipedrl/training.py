@@ -33,7 +33,14 @@ from bipedrl import config as config_lib
 from bipedrl.batching import cpu_limit, vmap_envs
 from bipedrl.config import LoopConfig, StageConfig, TrainConfig
 from bipedrl.env import make_env
-from bipedrl.policy import load_policy, network_differences, resolve, stand_q, write_env_spec
+from bipedrl.policy import (
+    ensemble_q,
+    load_policy,
+    network_differences,
+    resolve,
+    stand_q,
+    write_env_spec,
+)
 from bipedrl.runlog import RunLogger
 
 
@@ -176,24 +183,32 @@ def _mirror_of(env: Env, field: str = "dqn.mirror=true") -> symmetry.Mirror:
     return symmetry.motor_mirror(spec.model, spec.name)
 
 
-def eval_q_values(env: Env, learner: dqn.Learner, rule: str) -> evaluate.QFunction:
+def eval_q_values(
+    env: Env, learner: dqn.Learner, rule: str, networks: int = 1
+) -> evaluate.QFunction:
     """The action values the stage's evaluations act by: ``(params, obs (B, D)) -> (B, A)``,
     the network's own (``rule`` ``off``) or :func:`bipedrl.symmetry.symmetric_q`'s by
-    ``rule`` (``loop.eval_mirror``)."""
+    ``rule`` (``loop.eval_mirror``). With ``networks`` > 1, ``params`` are that many
+    networks stacked on a leading axis and the rule applies to the mean of their values
+    (:func:`bipedrl.policy.ensemble_q`), as in a shipped ensemble."""
+    q_values = learner.q_values if networks == 1 else ensemble_q(learner.q_values)
     if rule == "off":
-        return learner.q_values
-    return symmetry.symmetric_q(learner.q_values, _mirror_of(env, f"loop.eval_mirror={rule}"), rule)
+        return q_values
+    return symmetry.symmetric_q(q_values, _mirror_of(env, f"loop.eval_mirror={rule}"), rule)
 
 
-def judged_q_values(env: Env, learner: dqn.Learner, loop: LoopConfig) -> evaluate.QFunction:
+def judged_q_values(
+    env: Env, learner: dqn.Learner, loop: LoopConfig, networks: int = 1
+) -> evaluate.QFunction:
     """The action values of the policy a run is judged by: :func:`eval_q_values` under
-    ``loop.eval_mirror``, then :func:`bipedrl.policy.stand_q` under ``loop.eval_stand``.
+    ``loop.eval_mirror`` (of ``networks`` stacked networks), then
+    :func:`bipedrl.policy.stand_q` under ``loop.eval_stand``.
 
     Raises:
         ValueError: a stand rule other than ``off`` for an environment without motors,
             naming ``loop.eval_stand``.
     """
-    q_values = eval_q_values(env, learner, loop.eval_mirror)
+    q_values = eval_q_values(env, learner, loop.eval_mirror, networks)
     try:
         return stand_q(q_values, int(getattr(env, "motors", 0)), loop.eval_stand)
     except ValueError as e:
@@ -201,25 +216,28 @@ def judged_q_values(env: Env, learner: dqn.Learner, loop: LoopConfig) -> evaluat
 
 
 def teacher_actions(
-    env: Env, learner: dqn.Learner, loop: LoopConfig
+    env: Env, learner: dqn.Learner, loop: LoopConfig, networks: int = 1
 ) -> Callable[[Any, jax.Array], jax.Array]:
     """The teacher's greedy joint actions the margin loss (``dqn.teacher_margin``) holds the
     learner to: ``(teacher_params, obs (B, D)) -> (B,) int32``, the argmax of
     :func:`judged_q_values`, so by the mirror and stand rules the run is judged by
     (``loop.eval_mirror``, ``loop.eval_stand``; ``benchmarks/gpu_generations.sh`` sets them
-    to the teacher's own) rather than the teacher's network alone."""
-    q_values = judged_q_values(env, learner, loop)
+    to the teacher's own) rather than the teacher's network alone; of ``networks`` stacked
+    networks (``teacher_ensemble``), by the mean of their values."""
+    q_values = judged_q_values(env, learner, loop, networks)
     return lambda params, obs: jnp.argmax(q_values(params, obs), axis=-1).astype(jnp.int32)
 
 
-def behaviour(env: Env, learner: dqn.Learner, loop: LoopConfig) -> dqn.ActFn:
+def behaviour(env: Env, learner: dqn.Learner, loop: LoopConfig, networks: int = 1) -> dqn.ActFn:
     """The epsilon-greedy policy by which a run's robots collect transitions, learner and
     teacher alike: ``(params, obs (B, D), key, epsilon) -> (B,) int32``. The network alone
     (``learner.act``), or with ``loop.act_mirror`` the greedy actions of
-    :func:`eval_q_values` under ``loop.eval_mirror``, the policy the run is judged by."""
-    if not loop.act_mirror:
+    :func:`eval_q_values` under ``loop.eval_mirror``, the policy the run is judged by. With
+    ``networks`` > 1 (an ensemble teacher, ``params`` stacked), the greedy actions of the
+    mean of their values, mirrored only with ``loop.act_mirror``."""
+    if not loop.act_mirror and networks == 1:
         return learner.act
-    q_values = eval_q_values(env, learner, loop.eval_mirror)
+    q_values = eval_q_values(env, learner, loop.eval_mirror if loop.act_mirror else "off", networks)
 
     def act(params: Any, obs: jax.Array, key: jax.Array, eps: jax.Array | float) -> jax.Array:
         q = q_values(params, obs)
@@ -235,6 +253,7 @@ def make_chunk(
     stage: StageConfig,
     teacher: bool,
     mesh: Mesh | None = None,
+    teacher_networks: int = 1,
 ) -> Chunk:
     """Build the jitted chunk of one stage, run on every device of ``mesh``.
 
@@ -251,6 +270,9 @@ def make_chunk(
         stage: the stage (its teacher settings).
         teacher: whether a teacher's parameters act (generations after the first).
         mesh: the 1-D device mesh (default: :func:`distributed.make_mesh`, every device).
+        teacher_networks: networks stacked on the leading axis of the teacher's parameters
+            (``teacher_ensemble``), which act and teach by the mean of their values; 1 for
+            one network.
 
     Returns:
         A :class:`Chunk` whose ``run(state, teacher_params)`` donates ``state``.
@@ -274,7 +296,12 @@ def make_chunk(
 
     mirror = _mirror_of(env) if d.mirror else None
     act_by = behaviour(env, learner, cfg.loop)
-    teach = teacher_actions(env, learner, cfg.loop) if teacher and d.teacher_margin > 0 else None
+    act_teacher = behaviour(env, learner, cfg.loop, teacher_networks)
+    teach = (
+        teacher_actions(env, learner, cfg.loop, teacher_networks)
+        if teacher and d.teacher_margin > 0
+        else None
+    )
     pack, unpack = obs_storage(env, cfg.replay.compact_obs)
 
     def updates(
@@ -300,7 +327,7 @@ def make_chunk(
         k_act, k_teach, k_reset, k_upd = (jax.random.fold_in(k, here) for k in local)
         obs = s.env_state.obs
         if teacher:
-            taught = act_by(teacher_params, obs, k_teach, stage.teacher_epsilon)
+            taught = act_teacher(teacher_params, obs, k_teach, stage.teacher_epsilon)
             handed = (stage.handover_steps > 0) & (s.transitions >= stage.handover_steps)
             late = act_by(s.learner.params.online, obs, k_act, d.epsilon_end)
             act = jnp.where(handed, late, taught)
@@ -640,17 +667,17 @@ def _train_stage(
         if done_marker.is_file():
             params, best = ckpt.restore_best(state.learner.params.online)
             return StageResult(index, stage.task, path, best), params
+        own, networks = teacher_params, 1
         if index == 0 and cfg.teacher:
-            teacher_params = _teacher_params(cfg, env, state.learner.params.online)
+            teacher_params, own, networks = _teacher_params(cfg, env, state.learner.params.online)
         if teacher_params is not None and stage.init_from_teacher:
             # Copies: the chunk donates its state, and the teacher's own buffers act beside it.
             start = dqn.OnlineAndTarget(
-                online=jax.tree.map(jnp.copy, teacher_params),
-                target=jax.tree.map(jnp.copy, teacher_params),
+                online=jax.tree.map(jnp.copy, own), target=jax.tree.map(jnp.copy, own)
             )
             state = state.replace(learner=state.learner.replace(params=start))
         state, evals, best_score, wall_before = _resume(ckpt, state)
-        chunk = make_chunk(env, learner, cfg, stage, teacher_params is not None, mesh)
+        chunk = make_chunk(env, learner, cfg, stage, teacher_params is not None, mesh, networks)
         evaluator = jax.jit(
             evaluate.make_evaluator(
                 env, judged_q_values(env, learner, cfg.loop), cfg.loop.eval_episodes, mesh=mesh
@@ -751,23 +778,33 @@ def check_teacher(cfg: TrainConfig) -> None:
         raise ValueError(f"teacher={cfg.teacher!r} cannot teach this run: its " + ", ".join(differ))
 
 
-def _teacher_params(cfg: TrainConfig, env: Env, like: Any) -> Any:
+def _teacher_params(cfg: TrainConfig, env: Env, like: Any) -> tuple[Any, Any, int]:
     """The best parameters of ``cfg.teacher`` (passed by :func:`check_teacher`), laid out
-    (sharded) like ``like``. A teacher is one network: of an ensemble, the folder's own
-    (member 0), which acts and initialises the learner as it did before the members joined.
+    (replicated) like ``like``: ``(teaching, own, networks)``. Of an ensemble, the folder's
+    own network (member 0) initialises the learner (``own``), and it alone teaches unless
+    ``cfg.teacher_ensemble``; then ``teaching`` is every network, stacked on a leading axis
+    of ``networks``.
 
     Raises:
-        CheckpointError: no best checkpoint in the teacher's run.
+        CheckpointError: no best checkpoint in the teacher's run, or a member that does not load.
         ValueError: an environment the teacher does not fit.
     """
-    teacher = load_policy(cfg.teacher, env=env, ensemble=False)
+    teacher = load_policy(cfg.teacher, env=env, ensemble=cfg.teacher_ensemble)
+
     # Built piece by piece from host copies, so that the same call serves a mesh that spans
-    # several processes (each holds the same teacher).
-    return jax.tree.map(
-        lambda t, x: jax.make_array_from_callback(x.shape, x.sharding, np.asarray(t).__getitem__),
-        teacher.params,
-        like,
-    )
+    # several processes (each holds the same teacher). The learner is replicated, so its
+    # sharding also lays out the stacked networks.
+    def place(params: Any) -> Any:
+        return jax.tree.map(
+            lambda t, x: jax.make_array_from_callback(t.shape, x.sharding, t.__getitem__),
+            jax.tree.map(np.asarray, params),
+            like,
+        )
+
+    teaching = place(teacher.params)
+    if teacher.networks == 1:
+        return teaching, teaching, 1
+    return teaching, place(jax.tree.map(lambda t: t[0], teacher.params)), teacher.networks
 
 
 def _scalar(v: Any) -> Any:

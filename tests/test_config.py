@@ -75,6 +75,8 @@ from bipedrl.env_config import EnvConfig
             "stages[0].init_from_teacher",
         ),
         (lambda: TrainConfig(teacher=3), "teacher"),
+        (lambda: TrainConfig(teacher="biped4/front", teacher_ensemble=1), "teacher_ensemble"),
+        (lambda: TrainConfig(teacher_ensemble=True), "teacher_ensemble"),
     ],
 )
 def test_every_validation_names_its_field(build, field):

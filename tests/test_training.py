@@ -171,6 +171,13 @@ def test_the_teachers_actions_for_the_margin_follow_its_mirror_and_stand_rules()
         judged = training.judged_q_values(env, learner, loop)(params, obs)
         np.testing.assert_array_equal(taught, jnp.argmax(judged, axis=-1))
         assert bool(jnp.any(taught != raw)), f"{rules} acts as the network alone"
+    # Of two stacked networks (an ensemble teacher): the greedy action of their mean values.
+    other = learner.init(jax.random.key(4), obs).params.online
+    both = jax.tree.map(lambda a, b: jnp.stack([a, b]), params, other)
+    mean = (learner.q_values(params, obs) + learner.q_values(other, obs)) / 2
+    taught = training.teacher_actions(env, learner, off, networks=2)(both, obs)
+    np.testing.assert_array_equal(taught, jnp.argmax(mean, axis=-1))
+    assert bool(jnp.any(taught != raw)), "two networks teach as the first alone"
 
 
 def test_evaluations_stand_by_loop_eval_stand_only_on_a_biped():
@@ -406,6 +413,42 @@ def test_a_saved_policy_teaches_the_first_stage(chain_run, ensemble_dir, tmp_pat
     assert all(jax.tree.leaves(same))
 
 
+def test_with_teacher_ensemble_every_network_of_the_teacher_acts_and_teaches(chain_run, tmp_path):
+    """``teacher_ensemble``: an ensemble teacher acts, and gives the margin loss its actions,
+    by the mean of its networks' values, while the learner starts from the folder's own
+    network. Its second network here is the first with action 0 (left) raised by 100, so
+    the ensemble walks left where the folder's own network alone walks the chain."""
+    teacher_dir, _ = chain_run
+    left = export_policy(teacher_dir, tmp_path / "left")
+    ckpt = checkpoint.StageCheckpoints(left / "stage0-front")
+    params, meta = ckpt.restore_best(load_policy(teacher_dir).params)
+    raise_left = lambda x: x + 100.0 * (jnp.arange(3) == 0) if x.shape == (3,) else x  # noqa: E731
+    ckpt.save_best(10**9, jax.tree.map(raise_left, params), meta)
+    ckpt.close()
+    ensemble = export_policy(teacher_dir, tmp_path / "ens", members=[left])
+    base = _cfg()
+    cfg = config.TrainConfig(
+        dqn=dataclasses.replace(base.dqn, learning_rate=1e-12, teacher_margin=1.0),
+        replay=base.replay,
+        loop=dataclasses.replace(base.loop, eval_every=400),
+        stages=(config.StageConfig("front", 1200, teacher_epsilon=0.0, init_from_teacher=True),),
+        teacher=str(ensemble),
+        teacher_ensemble=True,
+    )
+    training.train(cfg, tmp_path / "taught", env=ChainEnv(CHAIN), progress=False)
+    rows = [r for r in _rows(tmp_path / "taught") if "train/ended" in r]
+    assert sum(r["train/ended"] for r in rows) > 0
+    assert all(r["train/ended_success"] == 0 for r in rows), "the ensemble walks left"
+    # The learner (the folder's own network, unchanged) walks right where it is taught left.
+    assert rows[-1]["train/updated"] > 0 and rows[-1]["train/teacher_agreement"] < 0.5
+    same = jax.tree.map(
+        lambda a, b: np.allclose(a, b, rtol=0, atol=1e-9),
+        load_policy(tmp_path / "taught").params,
+        load_policy(teacher_dir).params,
+    )
+    assert all(jax.tree.leaves(same))
+
+
 def test_a_fresh_network_imitates_its_teacher_through_the_margin_loss(
     chain_run, tmp_path, monkeypatch
 ):
@@ -417,9 +460,9 @@ def test_a_fresh_network_imitates_its_teacher_through_the_margin_loss(
     built = []
     real = training.teacher_actions
 
-    def spy(env, learner, loop):
-        built.append(loop)
-        return real(env, learner, loop)
+    def spy(env, learner, loop, networks=1):
+        built.append((loop, networks))
+        return real(env, learner, loop, networks)
 
     monkeypatch.setattr(training, "teacher_actions", spy)
     base = _cfg()
@@ -432,7 +475,7 @@ def test_a_fresh_network_imitates_its_teacher_through_the_margin_loss(
     )
     results = training.train(cfg, tmp_path / "margin", env=ChainEnv(CHAIN), progress=False)
     assert results[0].best["eval/success_rate"] == 1.0
-    assert built == [cfg.loop], "the loop takes the teacher's actions by the run's rules"
+    assert built == [(cfg.loop, 1)], "the loop takes the teacher's actions by the run's rules"
     rows = [r for r in _rows(tmp_path / "margin") if r.get("train/updated", 0) > 0]
     assert rows and rows[-1]["train/teacher_agreement"] > 0.9
     assert rows[0]["train/teacher_agreement"] < rows[-1]["train/teacher_agreement"]
