@@ -296,7 +296,8 @@ def make_chunk(
 
     mirror = _mirror_of(env) if d.mirror else None
     act_by = behaviour(env, learner, cfg.loop)
-    act_teacher = behaviour(env, learner, cfg.loop, teacher_networks)
+    one_teacher = teacher_networks == 1
+    act_teacher = act_by if one_teacher else behaviour(env, learner, cfg.loop, teacher_networks)
     teach = (
         teacher_actions(env, learner, cfg.loop, teacher_networks)
         if teacher and d.teacher_margin > 0
