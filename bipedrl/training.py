@@ -296,8 +296,10 @@ def make_chunk(
 
     mirror = _mirror_of(env) if d.mirror else None
     act_by = behaviour(env, learner, cfg.loop)
-    one_teacher = teacher_networks == 1
-    act_teacher = act_by if one_teacher else behaviour(env, learner, cfg.loop, teacher_networks)
+    # One network acts by the learner's own function; an ensemble needs its own (stacked).
+    act_teacher = (
+        act_by if teacher_networks == 1 else behaviour(env, learner, cfg.loop, teacher_networks)
+    )
     teach = (
         teacher_actions(env, learner, cfg.loop, teacher_networks)
         if teacher and d.teacher_margin > 0
