@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import functools
-import os
-import pathlib
 from collections.abc import Callable
 
 import jax
@@ -14,23 +12,6 @@ import bipedrl
 from bipedrl.env import BipedEnv
 
 BATCH = 8
-
-# JAX's persistent compilation cache, shared by the pytest-xdist workers, the processes the
-# tests start (they inherit the variables) and later runs: a program compiled once is loaded
-# from disk wherever it is built again, also by a new jitted function of the same program (each
-# `bipedrl eval` in a test builds its own). Programs that compile in under 0.2 s are not kept.
-# Set the variables to change either; `rm -r .pytest_cache/jax` empties it.
-_CACHE = {
-    "JAX_COMPILATION_CACHE_DIR": str(pathlib.Path(__file__).parents[1] / ".pytest_cache" / "jax"),
-    "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0.2",
-}
-for _name, _value in _CACHE.items():
-    os.environ.setdefault(_name, _value)
-jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
-jax.config.update(
-    "jax_persistent_cache_min_compile_time_secs",
-    float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]),
-)
 
 
 class Compiled:
