@@ -6,9 +6,9 @@
 #               which the walks' generations need; to its 200M-transition budget or SECONDS.
 #   far, three  a generation of the stage before (front -> far -> three), alone on the card.
 #   rest        front_back, sideways and turn, each a generation of `three`, side by side.
-# A generation is gpu_generations.sh's recipe (the teacher's weights as the start, learning
-# rate LR (default 3e-5), the teacher acting for the first HANDOVER transitions (default
-# 20M)) with each best chosen under the `mean` mirror rule with a second look, and an
+# A generation is gpu_generations.sh's recipe (benchmarks/generation.sh: the teacher's
+# weights as the start, learning rate LR (default 3e-5), the teacher acting for the first
+# HANDOVER transitions (default 20M)) with each best chosen under the `mean` mirror rule with a second look, and an
 # evaluation every 4.2M transitions. A part can start from a kept earlier part: e.g. copy
 # docs/data/2026-12-25-h100/session49/front (session 49's `front`) to ROOT/front first.
 # Each part stops with SIGINT after min(SECONDS, BUDGET's time left less 15 s) unless its
@@ -25,17 +25,13 @@ root=$1 budget=$2
 shift 2
 mkdir -p "$root"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee -a "$root/gpu.txt"
-common="--preset gpu --robot biped4 --set dqn.absorbing_terminal=true --set dqn.mirror=true \
- --set env.physics.torso_contacts=false --set env.observation=rich"
-gen="--set dqn.learning_rate=${LR:-3e-5} --set loop.eval_mirror=mean --set loop.eval_confirm=true \
- --set loop.eval_every=4194304"
+. "$(dirname "$0")/generation.sh"
 
 # generation TEACHER TASK SECONDS: one generation of TEACHER's run on TASK, into ROOT/TASK.
 generation() {
-  local stage="{\"task\": \"$2\", \"total_steps\": 2000000000, \"init_from_teacher\": true, \"handover_steps\": ${HANDOVER:-20000000}}"
-  eval "timeout -s INT $3 python3 -m bipedrl train $common $gen --task $2 \
-    --set teacher=$root/$1 --set 'stages=[$stage]' -o '$root/$2' --overwrite --quiet" \
-    >"$root/$2.log" 2>&1
+  eval "timeout -s INT $3 python3 -m bipedrl train $(generation_options biped4 "$root/$1" "$2") \
+    --set loop.eval_mirror=mean --set loop.eval_confirm=true --set loop.eval_every=4194304 \
+    -o '$root/$2' --overwrite --quiet" >"$root/$2.log" 2>&1
   echo "exit $?" >>"$root/$2.log"
 }
 
@@ -48,7 +44,9 @@ for spec in "$@"; do
   start=$SECONDS
   case $part in
     front)
-      timeout -s INT "$seconds" python3 -m bipedrl train $common --task front \
+      timeout -s INT "$seconds" python3 -m bipedrl train --preset gpu --robot biped4 \
+        --set dqn.absorbing_terminal=true --set dqn.mirror=true \
+        --set env.physics.torso_contacts=false --set env.observation=rich --task front \
         -o "$root/front" --overwrite --quiet >"$root/front.log" 2>&1
       echo "exit $?" >>"$root/front.log" ;;
     far) generation front far "$seconds" ;;

@@ -27,16 +27,13 @@ out=$1 seconds=$2 teacher=$3
 shift 3
 robot=${ROBOT:-biped4}
 case $teacher in biped4/* | biped6/*) [ -d "$teacher" ] || robot=${teacher%%/*} ;; esac
-common="--preset gpu --robot $robot --set dqn.absorbing_terminal=true --set dqn.mirror=true \
- --set env.physics.torso_contacts=false --set env.observation=rich \
- --set dqn.learning_rate=${LR:-3e-5}"
+. "$(dirname "$0")/generation.sh"
 runs=()
 for task in "$@"; do
   from=${teacher//\{task\}/$task}
   rules=$(python3 -c 'import sys; from bipedrl.policy import load_policy
 p = load_policy(sys.argv[1], ensemble=False); print(p.mirror, p.stand)' "$from") || exit
   read -r mirror stand <<<"$rules"
-  stage="{\"task\": \"$task\", \"total_steps\": 2000000000, \"init_from_teacher\": true, \"handover_steps\": ${HANDOVER:-20000000}}"
-  runs+=("$task" "$common --set loop.eval_mirror=$mirror --set loop.eval_stand=$stand ${EXTRA:-} --task $task --set teacher=$from --set 'stages=[$stage]'")
+  runs+=("$task" "$(generation_options "$robot" "$from" "$task") --set loop.eval_mirror=$mirror --set loop.eval_stand=$stand ${EXTRA:-}")
 done
 bash "$(dirname "$0")/train_parallel.sh" "$out" "$seconds" 100 "${runs[@]}"
