@@ -44,9 +44,8 @@ for spec in "$@"; do
   start=$SECONDS
   case $part in
     front)
-      timeout -s INT "$seconds" python3 -m bipedrl train --preset gpu --robot biped4 \
-        --set dqn.absorbing_terminal=true --set dqn.mirror=true \
-        --set env.physics.torso_contacts=false --set env.observation=rich --task front \
+      # recipe_options is plain words, split on purpose (unquoted)
+      timeout -s INT "$seconds" python3 -m bipedrl train $(recipe_options biped4) --task front \
         -o "$root/front" --overwrite --quiet >"$root/front.log" 2>&1
       echo "exit $?" >>"$root/front.log" ;;
     far) generation front far "$seconds" ;;
