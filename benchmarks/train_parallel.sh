@@ -8,9 +8,11 @@
 # Each NAME gets OUT_DIR/NAME (the run directory), OUT_DIR/NAME.log (training progress) and
 # OUT_DIR/NAME.eval.json (`bipedrl eval --json` of its best parameters, EPISODES per goal).
 # Training stops with SIGINT after SECONDS (bipedrl saves `latest` and exits 130) unless its
-# step budget ends first. The GPU memory is split evenly between the runs. Last, OUT_DIR is
-# packed into OUT_DIR.tgz without the runs' `latest` checkpoints (the best ones stay), one
-# file that a device call can bring back whole (it returns at most 8 files).
+# step budget ends first. The GPU memory is split evenly between the runs (0.9 / N each), so
+# run one invocation per card: two at once ask for more than the card has and fail out of
+# memory (session 51). Last, OUT_DIR is packed into OUT_DIR.tgz without the runs' `latest`
+# checkpoints (the best ones stay), one file that a device call can bring back whole (it
+# returns at most 8 files).
 set -u
 out=$1 seconds=$2 episodes=$3
 shift 3
