@@ -12,9 +12,11 @@
 # every run (session 31: `EXTRA='--set loop.eval_mirror=mean'` chooses each best under the
 # `mean` mirror rule, by which biped6's `turn` and `sideways` walk best). Without it, each run
 # chooses its best under the mirror and stand rules its teacher acts by (its `policy.json`,
-# else its run's `loop.eval_mirror` and `loop.eval_stand`; session 43).
+# else its run's `loop.eval_mirror` and `loop.eval_stand`; session 43). A TASK written
+# TASK:RATE trains at learning rate RATE instead of LR, as the run TASK_RATE, so that one
+# call compares rates side by side (session 51: `far:3e-5 far:1e-4`).
 #
-#   bash benchmarks/gpu_generations.sh OUT SECONDS TEACHER TASK [TASK ...]
+#   bash benchmarks/gpu_generations.sh OUT SECONDS TEACHER TASK[:RATE] [TASK[:RATE] ...]
 #   e.g. bash benchmarks/gpu_generations.sh /tmp/r/gen 420 biped4/three front_back sideways
 #        ROBOT=biped6 LR=1.5e-5 HANDOVER=10000000 \
 #          bash benchmarks/gpu_generations.sh runs/b6gen2 400 'runs/b6gen/{task}' turn
@@ -22,6 +24,8 @@
 #          bash benchmarks/gpu_generations.sh runs/b6gen3 380 'biped6/{task}' turn sideways
 #        ROBOT=biped6 LR=1e-5 HANDOVER=16000 EXTRA='--set dqn.teacher_margin=1.0' \
 #          bash benchmarks/gpu_generations.sh runs/b6gen4 400 'biped6/{task}' far three
+#        ROBOT=biped6 HANDOVER=16384 \
+#          bash benchmarks/gpu_generations.sh runs/b6rates 400 'biped6/{task}' far:3e-5 far:1e-4
 set -u
 out=$1 seconds=$2 teacher=$3
 shift 3
@@ -29,11 +33,13 @@ robot=${ROBOT:-biped4}
 case $teacher in biped4/* | biped6/*) [ -d "$teacher" ] || robot=${teacher%%/*} ;; esac
 . "$(dirname "$0")/generation.sh"
 runs=()
-for task in "$@"; do
+for spec in "$@"; do
+  task=${spec%%:*} name=$spec lr=${LR:-}
+  [ "$task" = "$spec" ] || { lr=${spec#*:}; name=${task}_$lr; }
   from=${teacher//\{task\}/$task}
   rules=$(python3 -c 'import sys; from bipedrl.policy import load_policy
 p = load_policy(sys.argv[1], ensemble=False); print(p.mirror, p.stand)' "$from") || exit
   read -r mirror stand <<<"$rules"
-  runs+=("$task" "$(generation_options "$robot" "$from" "$task") --set loop.eval_mirror=$mirror --set loop.eval_stand=$stand ${EXTRA:-}")
+  runs+=("$name" "$(LR=$lr generation_options "$robot" "$from" "$task") --set loop.eval_mirror=$mirror --set loop.eval_stand=$stand ${EXTRA:-}")
 done
 bash "$(dirname "$0")/train_parallel.sh" "$out" "$seconds" 100 "${runs[@]}"
