@@ -14,7 +14,9 @@
 # chooses its best under the mirror and stand rules its teacher acts by (its `policy.json`,
 # else its run's `loop.eval_mirror` and `loop.eval_stand`; session 43). A TASK written
 # TASK:RATE trains at learning rate RATE instead of LR, as the run TASK_RATE, so that one
-# call compares rates side by side (session 51: `far:3e-5 far:1e-4`).
+# call compares rates side by side (session 51: `far:3e-5 far:1e-4`). A long generation
+# wants the card to itself (session 52: four runs sharing it train at a third of the speed
+# each and spend more than half their clocks evaluating; the last example below, alone).
 #
 #   bash benchmarks/gpu_generations.sh OUT SECONDS TEACHER TASK[:RATE] [TASK[:RATE] ...]
 #   e.g. bash benchmarks/gpu_generations.sh /tmp/r/gen 420 biped4/three front_back sideways
@@ -26,6 +28,8 @@
 #          bash benchmarks/gpu_generations.sh runs/b6gen4 400 'biped6/{task}' far three
 #        ROBOT=biped6 HANDOVER=16384 \
 #          bash benchmarks/gpu_generations.sh runs/b6rates 400 'biped6/{task}' far:3e-5 far:1e-4
+#        ROBOT=biped6 HANDOVER=16384 EXTRA='--set loop.eval_confirm=true --set loop.eval_every=16777216' \
+#          bash benchmarks/gpu_generations.sh runs/b6far 470 'biped6/{task}' far:1e-4
 set -u
 out=$1 seconds=$2 teacher=$3
 shift 3
