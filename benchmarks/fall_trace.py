@@ -6,7 +6,12 @@ each action's torso tilt, yaw and distance from the goal. For the episodes that 
 reports how far from the goal they fell; when the torso first left the goal's disc
 (``env.reach_radius``; on a walk, after reaching it) against when the fall was declared,
 and how far the torso was tilted then and three actions earlier; and how far the robot had
-turned. For the successes: how far they tilted and strayed at most. That tells a tip that
+turned. Of the falls after the robot stood on its goal (``bipedrl eval``'s
+``fall_after_goal_rate``), it counts those in which the policy never took the hold action
+(:func:`bipedrl.actions.hold`) between first standing there and the fall: under the stand
+rule ``hold`` these fell with a sole in the air, where the network acts (docs/results.md,
+"biped6 `far` alone on an H200 for a whole call"). For the successes: how far they tilted
+and strayed at most. That tells a tip that
 carries the torso out of the disc from a walk-off that changes what the angle flag measures
 (docs/results.md, "biped6 `turn`'s half turn").
 
@@ -26,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bipedrl import policy
+from bipedrl import actions, policy
 from bipedrl.batching import cpu_limit, vmap_envs
 from bipedrl.bench import write_json
 from bipedrl.cli import parse_goals
@@ -51,7 +56,8 @@ def trace(
 
     Returns arrays of shape ``(T, N)``: ``live`` (the episode had not ended before this
     action; false in every row after the last episode ended, whose other entries are zero),
-    ``fall`` and ``success`` (this action ended it so), ``dist_m`` (torso to goal),
+    ``fall`` and ``success`` (this action ended it so), ``on_goal`` (after it the robot stood
+    stable on the goal), ``held`` (it was the hold action), ``dist_m`` (torso to goal),
     ``tilt_deg`` (torso from upright) and ``yaw_deg`` (unwrapped along each episode).
     """
     q = pol.q_function()
@@ -59,10 +65,11 @@ def trace(
     step = vmap_envs(env.step, limit)
     reset = vmap_envs(env.reset_with_goal, limit)
     torso = env.spec.torso_id
+    hold = actions.hold(pol.motors)
 
     horizon = env.episode_length
-    dtypes = {"live": bool, "fall": bool, "success": bool}
-    names = ("live", "fall", "success", "dist_m", "tilt_deg", "yaw_rad")
+    dtypes = {k: bool for k in ("live", "fall", "success", "on_goal", "held")}
+    names = (*dtypes, "dist_m", "tilt_deg", "yaw_rad")
 
     def run(params: Any, key: jax.Array) -> dict[str, jax.Array]:
         state = reset(jax.random.split(key, episodes), jnp.zeros((episodes,), jnp.int32))
@@ -77,6 +84,8 @@ def trace(
                 "live": live,
                 "fall": nxt.metrics["fall"] > 0,
                 "success": nxt.metrics["success"] > 0,
+                "on_goal": nxt.metrics["on_goal"] > 0,
+                "held": a == hold,
                 "dist_m": nxt.metrics["dist_m"],
                 "tilt_deg": jnp.degrees(jnp.arccos(jnp.clip(rot[:, 2, 2], -1.0, 1.0))),
                 "yaw_rad": jnp.arctan2(rot[:, 1, 0], rot[:, 0, 0]),
@@ -109,9 +118,14 @@ def summarise(tr: dict[str, np.ndarray], reach_radius: float) -> dict[str, Any]:
     won = np.flatnonzero(ended_win.any(0))
     n = live.shape[1]
     fall_step, leave_step, tilt_leave, tilt_before, turned, fall_dist = [], [], [], [], [], []
+    goal_to_fall, never_held = [], 0
     for i in fell:
         t = int(np.argmax(ended_fall[:, i]))
         fall_step.append(t)
+        stood = np.flatnonzero(tr["on_goal"][: t + 1, i])
+        if stood.size:
+            goal_to_fall.append(t - int(stood[0]))
+            never_held += not tr["held"][stood[0] + 1 : t + 1, i].any()
         fall_dist.append(tr["dist_m"][t, i])
         turned.append(abs(tr["yaw_deg"][t, i] - tr["yaw_deg"][0, i]))
         inside = tr["dist_m"][: t + 1, i] <= reach_radius
@@ -140,6 +154,11 @@ def summarise(tr: dict[str, np.ndarray], reach_radius: float) -> dict[str, Any]:
             "tilt_on_leaving_deg_p10_p50_p90": _pctl(tilt_leave, (10, 50, 90)),
             f"tilt_{LOOKBACK}_actions_before_leaving_deg_p10_p50_p90": _pctl(
                 tilt_before, (10, 50, 90)
+            ),
+            "after_goal_count": len(goal_to_fall),
+            "after_goal_never_held_count": never_held,
+            "actions_from_goal_to_fall_median": (
+                float(np.median(goal_to_fall)) if goal_to_fall else None
             ),
             "turned_at_fall_deg_edges": list(TURN_EDGES),
             "turned_at_fall_counts": [int(c) for c in counts],

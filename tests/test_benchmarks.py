@@ -441,7 +441,11 @@ def test_fall_trace_tells_where_a_fall_started():
     tilt[:, 1] = [1.0, 3.0, 2.0, 1.0, 90.0, 90.0]  # 90 after its end: ignored
     yaw = np.zeros((t, n))
     yaw[:, 0] = [5.0, 40.0, 80.0, 110.0, 135.0, 135.0]
+    on_goal = dist <= 0.1  # episode 0 stands on its goal after actions 0 and 1, then tips
+    held = np.zeros((t, n), bool)
+    held[0, 0] = True  # the action that reached the goal is not one taken standing there
     tr = {"live": live, "fall": fall, "success": success, "dist_m": dist, "tilt_deg": tilt}
+    tr = {**tr, "on_goal": on_goal, "held": held}
     out = module.summarise({**tr, "yaw_deg": yaw}, reach_radius=0.1)
     assert out["episodes"] == 3
     assert out["fall_rate"] == pytest.approx(1 / 3)
@@ -454,13 +458,20 @@ def test_fall_trace_tells_where_a_fall_started():
     assert falls["tilt_on_leaving_deg_p10_p50_p90"] == [25.0] * 3
     assert falls["tilt_3_actions_before_leaving_deg_p10_p50_p90"] == [4.0] * 3  # clipped at 0
     assert falls["turned_at_fall_counts"] == [0, 0, 0, 0, 1, 0, 0]  # 130 degrees
+    assert falls["after_goal_count"] == 1 and falls["actions_from_goal_to_fall_median"] == 4
+    assert falls["after_goal_never_held_count"] == 1
+    held[2, 0] = True  # one hold while it stood there
+    again = module.summarise({**tr, "held": held, "yaw_deg": yaw}, reach_radius=0.1)["falls"]
+    assert again["after_goal_count"] == 1 and again["after_goal_never_held_count"] == 0
     wins = out["successes"]
     assert wins["count"] == 1 and wins["mean_actions_to_goal"] == 4
     assert wins["max_tilt_deg_p50_p90_p99"] == [3.0] * 3
     # A fall on the way to a goal it never reached left no disc.
     dist[:, 0] = 0.5
-    walk = module.summarise({**tr, "dist_m": dist, "yaw_deg": yaw}, reach_radius=0.1)["falls"]
+    tr = {**tr, "dist_m": dist, "on_goal": dist <= 0.1, "yaw_deg": yaw}
+    walk = module.summarise(tr, reach_radius=0.1)["falls"]
     assert walk["left_disc_fraction"] == 0.0
+    assert walk["after_goal_count"] == 0 and walk["actions_from_goal_to_fall_median"] is None
     assert walk["tilt_on_leaving_deg_p10_p50_p90"] is None
     assert walk["dist_to_goal_at_fall_m_p10_p50_p90"] == [0.5] * 3
 
@@ -486,6 +497,7 @@ def test_fall_trace_runs_the_evaluators_episodes(tmp_path):
     assert figures["successes"]["mean_actions_to_goal"] == pytest.approx(
         float(ref["mean_steps_to_goal"])
     )
+    assert figures["falls"]["after_goal_count"] == round(3 * float(ref["fall_after_goal_rate"]))
     with pytest.raises(SystemExit):
         module.main(["biped4/turn", "--goal", "0,0,90;0,0,-90"])
 
