@@ -9,11 +9,11 @@ and how far the torso was tilted then and three actions earlier; and how far the
 turned. Of the falls after the robot stood on its goal (``bipedrl eval``'s
 ``fall_after_goal_rate``), it counts those in which the policy never took the hold action
 (:func:`bipedrl.actions.hold`) between first standing there and the fall: under the stand
-rule ``hold`` these fell with a sole in the air, where the network acts (docs/results.md,
-"biped6 `far` alone on an H200 for a whole call"). For the successes: how far they tilted
-and strayed at most. That tells a tip that
-carries the torso out of the disc from a walk-off that changes what the angle flag measures
-(docs/results.md, "biped6 `turn`'s half turn").
+rule ``hold`` these stood on the goal only with a sole in the air, where the network acts
+(docs/results.md, "Where the stand's falls come"). For the successes: how far they tilted
+and strayed at most. That tells a tip that carries the torso out of the disc from a
+walk-off that changes what the angle flag measures (docs/results.md, "biped6 `turn`'s half
+turn").
 
     python benchmarks/fall_trace.py biped6/turn --goal 0,0,180 --episodes 300 --seed 1 \
         --out trace.json
