@@ -55,8 +55,9 @@ def _policy_arguments(
         "--stand",
         choices=STAND_RULES,
         help="what it does once it stands on its goal: hold, every motor's target held while "
-        "both soles are down; off: the network's actions (default: the policy's own, from "
-        "its policy.json, else off)",
+        "both soles are down; still, held from the first stable action there, a sole in the "
+        "air or not; off: the network's actions (default: the policy's own, from its "
+        "policy.json, else off)",
     )
     p.add_argument(
         "--physics",

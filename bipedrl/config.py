@@ -29,8 +29,9 @@ from bipedrl.networks import HEADS
 Q_RULES = ("off", "mean", "max", "right", "left")
 #: What a policy does once it stands on its goal (:func:`bipedrl.policy.stand_q`): ``off``,
 #: the network's actions throughout; ``hold``, the action that holds every motor's target
-#: whenever the goal counter is running and both soles are on the ground.
-STAND_RULES = ("off", "hold")
+#: whenever the goal counter is running and both soles are on the ground; ``still``, that
+#: action whenever the goal counter is running, a sole in the air or not.
+STAND_RULES = ("off", "hold", "still")
 
 LOSSES: tuple[str, ...] = ("huber", "mse")
 TARGET_UPDATES: tuple[str, ...] = ("hard", "polyak")

@@ -36,19 +36,21 @@ def stand_q(q_values: evaluate.QFunction, motors: int, rule: str) -> evaluate.QF
     (neither sole lifted) keeps the value of the hold action (:func:`bipedrl.actions.hold`)
     and gives every other action ``-inf``, so the greedy policy stops where it stands
     instead of walking on while the counter runs; with a sole in the air the network acts,
-    to put it down. It reads the paper's flags, which begin the binary and the rich
-    observation alike.
+    to put it down. Under ``still`` the hold action is taken in every state whose counter
+    runs, a sole in the air or not: the pose that stood stable on the goal is kept as it
+    is. Both read the paper's flags, which begin the binary and the rich observation alike.
 
     Args:
         q_values: ``(params, obs (B, D)) -> (B, 3**motors)``.
-        motors: the robot's motors (at least 1 for ``hold``).
+        motors: the robot's motors (at least 1 for ``hold`` and ``still``).
         rule: one of :data:`STAND_RULES`.
 
     Returns:
         ``(params, obs (B, D)) -> (B, 3**motors)``; ``q_values`` itself for ``off``.
 
     Raises:
-        ValueError: an unknown rule, or ``hold`` for an environment without motors.
+        ValueError: an unknown rule, or a rule other than ``off`` for an environment without
+            motors.
     """
     _validate.choice("stand rule", rule, STAND_RULES)
     if rule == "off":
@@ -61,7 +63,9 @@ def stand_q(q_values: evaluate.QFunction, motors: int, rule: str) -> evaluate.QF
 
     def q(params: Any, obs: jax.Array) -> jax.Array:
         values = q_values(params, obs)
-        standing = jnp.any(obs[:, c0:c1] > 0, axis=-1) & jnp.all(obs[:, f0:f1] == 0, axis=-1)
+        standing = jnp.any(obs[:, c0:c1] > 0, axis=-1)
+        if rule == "hold":
+            standing &= jnp.all(obs[:, f0:f1] == 0, axis=-1)
         barred = standing[:, None] & (jnp.arange(values.shape[-1]) != hold)
         return jnp.where(barred, -jnp.inf, values)
 

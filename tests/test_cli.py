@@ -167,7 +167,7 @@ def test_the_stand_rule_is_exported_loaded_and_overridden(tiny_run, tmp_path, ca
     assert json.loads((off / POLICY_FILE).read_text()) == {"mirror": "mean", "stand": "off"}
     assert load_policy(off).stand == "off"
     (dest / POLICY_FILE).write_text('{"mirror": "off", "stand": "sit"}')
-    with pytest.raises(CheckpointError, match=r'"stand": one of off, hold.*sit'):
+    with pytest.raises(CheckpointError, match=r'"stand": one of off, hold, still.*sit'):
         load_policy(dest)
     with pytest.raises(ValueError, match="stand='sit' is not allowed"):
         dataclasses.replace(pol, stand="sit")

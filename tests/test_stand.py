@@ -1,4 +1,4 @@
-"""The stand rule: a policy holds still once it stands on its goal with both soles down."""
+"""The stand rules: a policy holds still once it stands on its goal (with both soles down)."""
 
 from __future__ import annotations
 
@@ -50,11 +50,33 @@ def test_hold_stops_on_the_goal_only_with_both_soles_down(motors, extra):
     assert np.all(np.isneginf(np.delete(values[1:3], hold, axis=-1)))
 
 
+@pytest.mark.parametrize(("motors", "extra"), [(4, 0), (6, 28)])
+def test_still_holds_on_the_goal_whatever_the_soles(motors, extra):
+    n = actions.num_actions(motors)
+    hold = actions.hold(motors)
+    q = stand_q(_net, motors, "still")
+    obs = np.stack(
+        [
+            _state(motors, 0, (1, 0), extra),  # walking with a sole in the air: the network
+            _state(motors, 1, (0, 0), extra),
+            _state(motors, 5, (1, 0), extra),  # on the goal with a sole in the air: held too
+            _state(motors, 9, (1, 1), extra),
+        ]
+    )
+    values = np.asarray(q(n, jnp.asarray(obs)))
+    np.testing.assert_array_equal(values.argmax(-1), [0, hold, hold, hold])
+    free = np.asarray(_net(n, jnp.asarray(obs)))
+    np.testing.assert_array_equal(values[0], free[0])
+    np.testing.assert_array_equal(values[1:, hold], free[1:, hold])
+    assert np.all(np.isneginf(np.delete(values[1:], hold, axis=-1)))
+
+
 def test_stand_off_is_the_network_itself_and_bad_rules_are_refused():
     assert stand_q(_net, 4, "off") is _net
     with pytest.raises(
-        ValueError, match="stand rule='sit' is not allowed; choose one of: 'off', 'hold'"
+        ValueError, match="stand rule='sit' is not allowed; choose one of: 'off', 'hold', 'still'"
     ):
         stand_q(_net, 4, "sit")
-    with pytest.raises(ValueError, match="no motors"):
-        stand_q(_net, 0, "hold")
+    for rule in ("hold", "still"):
+        with pytest.raises(ValueError, match="no motors"):
+            stand_q(_net, 0, rule)
